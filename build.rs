@@ -1,0 +1,19 @@
+//! Sets the rpath to the MuJoCo library that `scripts/fetch-mujoco.sh` installs, so that
+//! `cargo run`, `cargo test` and the built binary find it without LD_LIBRARY_PATH
+//! (cargo overrides that variable for the processes it starts).
+use std::path::PathBuf;
+
+fn main() {
+    let manifest =
+        PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR"));
+    let lib_dir = manifest.join("vendor/mujoco/lib");
+    if !lib_dir.join("libmujoco.so").exists() {
+        panic!(
+            "MuJoCo 3.17.0 is not installed at {}; run `scripts/fetch-mujoco.sh` (or `make test`, which runs it)",
+            lib_dir.display()
+        );
+    }
+    println!("cargo::rustc-link-arg=-Wl,-rpath,{}", lib_dir.display());
+    println!("cargo::rerun-if-changed=build.rs");
+    println!("cargo::rerun-if-changed=vendor/mujoco/lib/libmujoco.so");
+}

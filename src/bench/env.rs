@@ -1,0 +1,129 @@
+//! `zoo bench env`: env steps/s of a bare `mj_step` loop, one env and the vectorised env.
+//!
+//! All three do the same physics: the same actions, and resets at the same steps to the same
+//! states. What the bare loop leaves out is what the env adds: action checks,
+//! `mj_rnePostConstraint`, observation, reward and bookkeeping.
+
+use mujoco_rs::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use super::time;
+use crate::envs::{Env, EnvError, MujocoEnv, Task, VecEnv};
+
+#[derive(Debug, Clone, Serialize)]
+pub struct EnvBench {
+    pub bench: &'static str,
+    pub env: &'static str,
+    pub steps: usize,
+    pub bare_steps_per_s: f64,
+    pub env_steps_per_s: f64,
+    pub vec_steps_per_s: f64,
+    pub vec_envs: usize,
+    pub vec_workers: usize,
+    pub ratio_env_to_bare: f64,
+    pub ratio_vec_to_env: f64,
+}
+
+/// Uniform random actions in the bounds, `rows × act_dim`, row-major.
+fn random_actions(env: &MujocoEnv, rows: usize, seed: u64) -> Vec<f64> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (low, high) = (env.action_low(), env.action_high());
+    (0..rows)
+        .flat_map(|_| {
+            low.iter()
+                .zip(high)
+                .map(|(&l, &h)| rng.random_range(l..h))
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+/// A reset made during a run: the step it followed and the state it reset to.
+type Reset = (usize, Vec<f64>, Vec<f64>);
+
+/// Runs `steps` env steps with `actions`, resetting on episode end, and returns the states the
+/// env reset to, by step.
+fn run_env(env: &mut MujocoEnv, actions: &[f64]) -> Result<Vec<Reset>, EnvError> {
+    let act_dim = env.spec().act_dim;
+    let mut resets = Vec::new();
+    for (t, action) in actions.chunks(act_dim).enumerate() {
+        if env.step(action)?.done() {
+            env.reset(None);
+            resets.push((t, env.data().qpos().to_vec(), env.data().qvel().to_vec()));
+        }
+    }
+    Ok(resets)
+}
+
+/// The same physics as [`run_env`] with nothing else: ctrl, `mj_step` × frame skip, and the
+/// recorded resets.
+fn run_bare(env: &MujocoEnv, actions: &[f64], resets: &[Reset], start: (&[f64], &[f64])) {
+    let spec = env.spec();
+    let mut data = MjData::new(env.model().clone());
+    data.qpos_mut().copy_from_slice(start.0);
+    data.qvel_mut().copy_from_slice(start.1);
+    data.forward();
+    let mut next_reset = resets.iter().peekable();
+    for (t, action) in actions.chunks(spec.act_dim).enumerate() {
+        data.ctrl_mut().copy_from_slice(action);
+        for _ in 0..spec.frame_skip {
+            data.step();
+        }
+        if let Some((_, qpos, qvel)) = next_reset.next_if(|(step, _, _)| *step == t) {
+            data.reset();
+            data.qpos_mut().copy_from_slice(qpos);
+            data.qvel_mut().copy_from_slice(qvel);
+            data.forward();
+        }
+    }
+}
+
+pub fn bench_env(
+    task: &'static dyn Task,
+    steps: usize,
+    vec_envs: usize,
+    vec_workers: usize,
+) -> Result<EnvBench, EnvError> {
+    let mut env = MujocoEnv::new(task)?;
+    let spec = *env.spec();
+    let actions = random_actions(&env, steps, 1);
+
+    env.reset(Some(0));
+    let start = (env.data().qpos().to_vec(), env.data().qvel().to_vec());
+    // Warm up caches and the branch predictor on a short run first.
+    run_env(&mut env, &actions[..actions.len().min(200 * spec.act_dim)])?;
+    env.reset(Some(0));
+    let (resets, env_s) = time(|| run_env(&mut env, &actions));
+    let resets = resets?;
+    let ((), bare_s) = time(|| run_bare(&env, &actions, &resets, (&start.0, &start.1)));
+
+    let per_env = steps.div_ceil(vec_envs);
+    let vec_actions = random_actions(&env, per_env * vec_envs, 2);
+    let mut vec_env = VecEnv::new(task, vec_envs, vec_workers, 0)?;
+    let row = vec_envs * spec.act_dim;
+    let (result, vec_s) = time(|| -> Result<(), EnvError> {
+        for batch in vec_actions.chunks(row) {
+            vec_env.step(batch)?;
+        }
+        Ok(())
+    });
+    result?;
+
+    let bare = steps as f64 / bare_s;
+    let single = steps as f64 / env_s;
+    let vec = (per_env * vec_envs) as f64 / vec_s;
+    Ok(EnvBench {
+        bench: "env",
+        env: spec.id,
+        steps,
+        bare_steps_per_s: bare,
+        env_steps_per_s: single,
+        vec_steps_per_s: vec,
+        vec_envs,
+        vec_workers,
+        ratio_env_to_bare: single / bare,
+        ratio_vec_to_env: vec / single,
+    })
+}

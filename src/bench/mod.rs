@@ -1,0 +1,13 @@
+//! `zoo bench …`: throughput figures, each with the reference it is measured against in the
+//! same run (these machines are shared and noisy, so only same-run ratios mean much).
+
+pub mod env;
+
+use std::time::Instant;
+
+/// Seconds `f` takes.
+pub fn time<T>(f: impl FnOnce() -> T) -> (T, f64) {
+    let start = Instant::now();
+    let out = f();
+    (out, start.elapsed().as_secs_f64())
+}

@@ -1,0 +1,8 @@
+//! zoo: GAIL and Bayesian GAIL (Jeon, Seo & Kim, NeurIPS 2018) on MuJoCo tasks with Gymnasium v5
+//! semantics.
+//!
+//! Data flows one way: [`envs`] → rollouts → discriminator particles → policy update →
+//! checkpoints → evaluation and serving. Nothing in `envs` knows about learning.
+
+pub mod bench;
+pub mod envs;
