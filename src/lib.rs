@@ -6,3 +6,5 @@
 
 pub mod bench;
 pub mod envs;
+pub mod nn;
+pub mod rl;

@@ -1,0 +1,107 @@
+//! A tanh multi-layer perceptron built from [`Linear`] layers.
+
+use candle_core::{DType, Module, Result, Tensor, Var};
+use rand::Rng;
+use rand_distr::StandardNormal;
+
+use super::DEVICE;
+
+/// `y = x Wᵀ + b`, with `W` of shape `[out, in]`.
+#[derive(Clone)]
+pub struct Linear {
+    pub weight: Var,
+    pub bias: Var,
+}
+
+impl Linear {
+    /// Normalised-column initialisation (as in OpenAI baselines): each output unit's weights
+    /// are Gaussian, rescaled to Euclidean norm `scale`; biases are zero. A small `scale`
+    /// (0.01) on a policy's last layer starts it near a zero-mean, unit-std Gaussian.
+    pub fn new(inputs: usize, outputs: usize, scale: f64, dtype: DType, rng: &mut impl Rng) -> Result<Self> {
+        let mut w: Vec<f64> = (0..inputs * outputs).map(|_| rng.sample(StandardNormal)).collect();
+        for row in w.chunks_mut(inputs) {
+            let norm = row.iter().map(|v| v * v).sum::<f64>().sqrt().max(1e-12);
+            row.iter_mut().for_each(|v| *v *= scale / norm);
+        }
+        let weight = Var::from_tensor(&Tensor::from_vec(w, (outputs, inputs), &DEVICE)?.to_dtype(dtype)?)?;
+        let bias = Var::from_tensor(&Tensor::zeros(outputs, dtype, &DEVICE)?)?;
+        Ok(Self { weight, bias })
+    }
+
+    pub fn inputs(&self) -> usize {
+        self.weight.dims()[1]
+    }
+
+    pub fn outputs(&self) -> usize {
+        self.weight.dims()[0]
+    }
+}
+
+impl Module for Linear {
+    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        x.matmul(&self.weight.as_tensor().t()?)?.broadcast_add(self.bias.as_tensor())
+    }
+}
+
+/// Linear layers with tanh between them and a linear output.
+#[derive(Clone)]
+pub struct Mlp {
+    pub layers: Vec<Linear>,
+}
+
+impl Mlp {
+    /// `inputs → hidden[0] → … → outputs`; the last layer is initialised at `output_scale`.
+    pub fn new(
+        inputs: usize,
+        hidden: &[usize],
+        outputs: usize,
+        output_scale: f64,
+        dtype: DType,
+        rng: &mut impl Rng,
+    ) -> Result<Self> {
+        let mut sizes = vec![inputs];
+        sizes.extend_from_slice(hidden);
+        sizes.push(outputs);
+        let last = sizes.len() - 2;
+        let layers = sizes
+            .windows(2)
+            .enumerate()
+            .map(|(i, w)| Linear::new(w[0], w[1], if i == last { output_scale } else { 1.0 }, dtype, rng))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Self { layers })
+    }
+
+    pub fn inputs(&self) -> usize {
+        self.layers[0].inputs()
+    }
+
+    pub fn outputs(&self) -> usize {
+        self.layers[self.layers.len() - 1].outputs()
+    }
+
+    pub fn dtype(&self) -> DType {
+        self.layers[0].weight.dtype()
+    }
+
+    /// The parameters in their fixed order, named `l<i>.weight` / `l<i>.bias`.
+    pub fn named_vars(&self) -> Vec<(String, Var)> {
+        self.layers
+            .iter()
+            .enumerate()
+            .flat_map(|(i, l)| [(format!("l{i}.weight"), l.weight.clone()), (format!("l{i}.bias"), l.bias.clone())])
+            .collect()
+    }
+}
+
+impl Module for Mlp {
+    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let mut h = x.clone();
+        for (i, layer) in self.layers.iter().enumerate() {
+            h = layer.forward(&h)?;
+            if i + 1 < self.layers.len() {
+                h = h.tanh()?;
+            }
+        }
+        Ok(h)
+    }
+}

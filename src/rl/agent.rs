@@ -1,0 +1,112 @@
+//! The policy, value net and observation normaliser, and one policy-improvement step on a
+//! rollout: GAE on the given rewards, a TRPO step, then value fitting.
+
+use candle_core::{DType, Result};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use super::rollout::Rollout;
+use super::trpo::{TrpoConfig, TrpoStats, trpo_step};
+use super::value::{fit_value, predict};
+use super::gae;
+use crate::nn::inference::PolicyWeights;
+use crate::nn::{Adam, GaussianPolicy, Mlp, RunningNorm, matrix, vector};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AgentConfig {
+    pub policy_hidden: Vec<usize>,
+    pub value_hidden: Vec<usize>,
+    /// State-dependent log σ (one head for μ and log σ) or a learned constant.
+    pub state_dependent_std: bool,
+    pub gamma: f64,
+    pub lambda: f64,
+    pub trpo: TrpoConfig,
+    pub value_lr: f64,
+    pub value_epochs: usize,
+    pub value_minibatch: usize,
+}
+
+impl Default for AgentConfig {
+    /// The BGAIL authors' settings (DESIGN.md §4).
+    fn default() -> Self {
+        Self {
+            policy_hidden: vec![100, 100],
+            value_hidden: vec![100, 100],
+            state_dependent_std: true,
+            gamma: 0.995,
+            lambda: 0.97,
+            trpo: TrpoConfig::default(),
+            value_lr: 1e-3,
+            value_epochs: 5,
+            value_minibatch: 1000,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct UpdateStats {
+    pub trpo: TrpoStats,
+    pub value_loss: f64,
+}
+
+pub struct Agent {
+    pub config: AgentConfig,
+    pub policy: GaussianPolicy,
+    pub value: Mlp,
+    pub value_adam: Adam,
+    pub obs_norm: RunningNorm,
+    pub dtype: DType,
+}
+
+impl Agent {
+    pub fn new(obs_dim: usize, act_dim: usize, config: AgentConfig, dtype: DType, rng: &mut impl Rng) -> Result<Self> {
+        let policy = GaussianPolicy::new(obs_dim, act_dim, &config.policy_hidden, config.state_dependent_std, dtype, rng)?;
+        let value = Mlp::new(obs_dim, &config.value_hidden, 1, 1.0, dtype, rng)?;
+        let value_adam = Adam::new(crate::nn::Params::new(value.named_vars()).len(), config.value_lr);
+        Ok(Self { config, policy, value, value_adam, obs_norm: RunningNorm::new(obs_dim), dtype })
+    }
+
+    /// A snapshot of the policy for acting.
+    pub fn policy_weights(&self) -> Result<PolicyWeights> {
+        PolicyWeights::from_policy(&self.policy)
+    }
+
+    /// Improves the policy on `rollout`, scored by `rewards` (the env's or a learned cost's).
+    pub fn update(&mut self, rollout: &Rollout, rewards: &[f64], rng: &mut impl Rng) -> Result<UpdateStats> {
+        let (n, obs_dim, act_dim) = (rollout.len(), rollout.obs_dim, rollout.act_dim);
+        assert_eq!(rewards.len(), n);
+        self.obs_norm.update(&rollout.obs);
+        let obs = matrix(&self.obs_norm.normalize(&rollout.obs), n, obs_dim, self.dtype)?;
+        let next_obs = matrix(&self.obs_norm.normalize(&rollout.next_obs), n, obs_dim, self.dtype)?;
+        let values = predict(&self.value, &obs)?;
+        let next_values = predict(&self.value, &next_obs)?;
+        let adv = gae(
+            rewards,
+            &values,
+            &next_values,
+            &rollout.terminated,
+            &rollout.done(),
+            rollout.n_envs,
+            self.config.gamma,
+            self.config.lambda,
+        );
+        let returns: Vec<f64> = adv.iter().zip(&values).map(|(a, v)| a + v).collect();
+        let adv_mean = adv.iter().sum::<f64>() / n as f64;
+        let adv_std = (adv.iter().map(|a| (a - adv_mean).powi(2)).sum::<f64>() / n as f64).sqrt();
+        let adv_std = if adv_std > 1e-8 { adv_std } else { 1.0 };
+        let standardized: Vec<f64> = adv.iter().map(|a| (a - adv_mean) / adv_std).collect();
+
+        let actions = matrix(&rollout.actions, n, act_dim, self.dtype)?;
+        let trpo = trpo_step(&self.policy, &obs, &actions, &vector(&standardized, self.dtype)?, &self.config.trpo)?;
+        let value_loss = fit_value(
+            &self.value,
+            &mut self.value_adam,
+            &obs,
+            &returns,
+            self.config.value_epochs,
+            self.config.value_minibatch,
+            rng,
+        )?;
+        Ok(UpdateStats { trpo, value_loss })
+    }
+}
