@@ -5,6 +5,9 @@
 //! checkpoints → evaluation and serving. Nothing in `envs` knows about learning.
 
 pub mod bench;
+pub mod checkpoint;
+pub mod eval;
+pub mod preset;
 pub mod envs;
 pub mod nn;
 pub mod rl;

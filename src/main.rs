@@ -24,9 +24,52 @@ enum Command {
     /// Environment tools: list the tasks, replay a Gymnasium reference trace.
     #[command(subcommand)]
     Env(EnvCommand),
+    /// Train an expert by TRPO on the true reward.
+    Expert(ExpertArgs),
+    /// Evaluate a checkpoint's policy over N episodes.
+    Eval(EvalArgs),
     /// Throughput benchmarks, each with its same-run reference.
     #[command(subcommand)]
     Bench(BenchCommand),
+}
+
+#[derive(Args)]
+struct ExpertArgs {
+    #[arg(long, default_value = "hopper")]
+    env: String,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output folder (default: checkpoints/runs/<env>-expert-s<seed>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue from <out>/last.safetensors.
+    #[arg(long)]
+    resume: bool,
+    /// Env steps to train for (default: the preset's budget).
+    #[arg(long)]
+    steps: Option<usize>,
+    /// Env worker threads.
+    #[arg(long, default_value_t = 2)]
+    workers: usize,
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    #[arg(long)]
+    checkpoint: PathBuf,
+    #[arg(long, default_value_t = 50)]
+    episodes: usize,
+    /// Episode j starts from reset(seed + j).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Sample actions instead of taking the mean.
+    #[arg(long)]
+    stochastic: bool,
+    #[arg(long, default_value_t = 2)]
+    workers: usize,
+    /// Print the result as one JSON object on the last line.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Subcommand)]
@@ -69,6 +112,10 @@ struct BenchEnvArgs {
 }
 
 fn main() -> ExitCode {
+    // candle keeps gradient graphs (for double-backprop Fisher-vector products) only where a
+    // thread sees this before its first backward pass; set it before any thread starts.
+    // SAFETY: no other thread exists yet.
+    unsafe { std::env::set_var("CANDLE_GRAD_DO_NOT_DETACH", "1") };
     let cli = Cli::parse();
     match run(cli) {
         Ok(code) => code,
@@ -110,6 +157,37 @@ fn run(cli: Cli) -> Result<ExitCode> {
             } else {
                 ExitCode::FAILURE
             })
+        }
+        Command::Expert(args) => {
+            let task = envs::task_by_name(&args.env)?;
+            let preset = zoo::preset::preset(task.spec().id);
+            let out = args
+                .out
+                .unwrap_or_else(|| PathBuf::from(format!("checkpoints/runs/{}-expert-s{}", task.spec().name, args.seed)));
+            let opts = zoo::rl::expert::ExpertOptions {
+                seed: args.seed,
+                out,
+                resume: args.resume,
+                total_steps: args.steps,
+                workers: args.workers,
+                progress: true,
+            };
+            let last = zoo::rl::expert::train_expert(task, &preset.expert, &opts)?;
+            println!("expert checkpoint: {}", last.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Eval(args) => {
+            let (task, actor, _) = zoo::eval::load_policy(&args.checkpoint)?;
+            let r = zoo::eval::evaluate(task, &actor, args.episodes, args.seed, args.stochastic, args.workers)
+                .map_err(anyhow::Error::msg)?;
+            println!(
+                "{}: {} episodes, return {:.2} ± {:.2} (min {:.2}, max {:.2}), mean length {:.1}",
+                r.env, r.episodes, r.mean, r.std, r.min, r.max, r.mean_length
+            );
+            if args.json {
+                println!("{}", serde_json::to_string(&r)?);
+            }
+            Ok(ExitCode::SUCCESS)
         }
         Command::Bench(BenchCommand::Env(args)) => {
             let task = envs::task_by_name(&args.env)?;

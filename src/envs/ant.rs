@@ -3,7 +3,7 @@
 
 use mujoco_rs::prelude::MjModel;
 
-use super::mujoco::{Data, Task, TaskSpec, Transition, VelocityNoise, control_cost};
+use super::mujoco_env::{Data, Task, TaskSpec, Transition, VelocityNoise, control_cost};
 use super::numpy::{clip, sum_mapped};
 use super::{Info, spatial};
 

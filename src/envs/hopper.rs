@@ -2,7 +2,7 @@
 
 use mujoco_rs::prelude::MjModel;
 
-use super::mujoco::{Data, Task, TaskSpec, Transition, VelocityNoise, control_cost};
+use super::mujoco_env::{Data, Task, TaskSpec, Transition, VelocityNoise, control_cost};
 use super::{Info, planar};
 
 pub struct Hopper;

@@ -4,7 +4,7 @@
 
 use mujoco_rs::prelude::MjModel;
 
-use super::mujoco::{Data, Task, TaskSpec, Transition, VelocityNoise, control_cost};
+use super::mujoco_env::{Data, Task, TaskSpec, Transition, VelocityNoise, control_cost};
 use super::numpy::sum_of_squares;
 use super::{Info, spatial};
 

@@ -8,7 +8,7 @@ mod ant;
 mod half_cheetah;
 mod hopper;
 mod humanoid;
-mod mujoco;
+pub mod mujoco_env;
 pub mod numpy;
 mod planar;
 mod spatial;
@@ -16,7 +16,7 @@ pub mod trace;
 mod vec_env;
 mod walker2d;
 
-pub use mujoco::{MujocoEnv, Task, TaskSpec};
+pub use mujoco_env::{MujocoEnv, Task, TaskSpec};
 pub use vec_env::{VecEnv, VecStep};
 
 use thiserror::Error;

@@ -2,7 +2,7 @@
 //! for the two bipeds, the reward.
 
 use super::Info;
-use super::mujoco::{Data, Transition};
+use super::mujoco_env::{Data, Transition};
 
 /// `qpos[1:]` (x excluded), then `qvel`, clipped elementwise to [-10, 10] for the bipeds.
 pub fn observe(data: &Data, obs: &mut Vec<f64>, clip_velocity: bool) {

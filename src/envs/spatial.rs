@@ -1,7 +1,7 @@
 //! Info terms that the 3-D tasks (Ant, Humanoid) share.
 
 use super::Info;
-use super::mujoco::Transition;
+use super::mujoco_env::Transition;
 
 /// `x_position`, `y_position`, then the distance and velocity terms.
 pub fn position_info(step: &Transition, info: &mut Info) {

@@ -13,7 +13,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::{self, JoinHandle};
 use std::time::{Duration, Instant};
 
-use super::mujoco::{MujocoEnv, Task, TaskSpec, load_model};
+use super::mujoco_env::{MujocoEnv, Task, TaskSpec, load_model};
 use super::{Env, EnvError};
 
 /// What one env of a [`VecEnv`] did in one lockstep step.

@@ -2,7 +2,7 @@
 //! rollout: GAE on the given rewards, a TRPO step, then value fitting.
 
 use candle_core::{DType, Result};
-use rand::Rng;
+use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use super::rollout::Rollout;
@@ -108,5 +108,57 @@ impl Agent {
             rng,
         )?;
         Ok(UpdateStats { trpo, value_loss })
+    }
+}
+
+/// Checkpoint I/O: tensors under `policy.*`, `value.*`, `obs_norm.*` and `value_adam.*`.
+impl Agent {
+    pub fn write_to(&self, ckpt: &mut crate::checkpoint::Checkpoint) -> Result<()> {
+        for (prefix, vars) in [("policy", self.policy.named_vars()), ("value", self.value.named_vars())] {
+            for (name, var) in vars {
+                ckpt.insert(format!("{prefix}.{name}"), var.dims().to_vec(), crate::nn::to_f64(var.as_tensor())?);
+            }
+        }
+        ckpt.insert_vec("obs_norm.mean", self.obs_norm.mean.clone());
+        ckpt.insert_vec("obs_norm.var", self.obs_norm.var.clone());
+        ckpt.insert_vec("obs_norm.count", vec![self.obs_norm.count]);
+        ckpt.insert_vec("value_adam.m", self.value_adam.m.clone());
+        ckpt.insert_vec("value_adam.v", self.value_adam.v.clone());
+        ckpt.insert_vec("value_adam.t", vec![self.value_adam.t as f64]);
+        ckpt.set_meta("agent", serde_json::to_string(&self.config).expect("agent config serialises"));
+        Ok(())
+    }
+
+    /// Rebuilds an agent from a checkpoint written by [`Agent::write_to`].
+    pub fn read_from(
+        ckpt: &crate::checkpoint::Checkpoint,
+        obs_dim: usize,
+        act_dim: usize,
+        dtype: DType,
+        path: &str,
+    ) -> std::result::Result<Self, crate::checkpoint::CheckpointError> {
+        use crate::checkpoint::CheckpointError;
+        let mismatch = |reason: String| CheckpointError::Mismatch { path: path.into(), reason };
+        let config: AgentConfig = serde_json::from_str(ckpt.meta("agent").ok_or_else(|| mismatch("no agent config in its metadata".into()))?)
+            .map_err(|e| mismatch(format!("agent config does not parse: {e}")))?;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let mut agent = Agent::new(obs_dim, act_dim, config, dtype, &mut rng).map_err(|e| mismatch(e.to_string()))?;
+        for (prefix, vars) in [("policy", agent.policy.named_vars()), ("value", agent.value.named_vars())] {
+            for (name, var) in vars {
+                let data = ckpt.tensor(&format!("{prefix}.{name}"), var.elem_count(), path)?;
+                let t = candle_core::Tensor::from_slice(data, var.shape(), &crate::nn::DEVICE)
+                    .and_then(|t| t.to_dtype(dtype))
+                    .and_then(|t| var.set(&t));
+                t.map_err(|e| mismatch(e.to_string()))?;
+            }
+        }
+        agent.obs_norm.mean = ckpt.tensor("obs_norm.mean", obs_dim, path)?.to_vec();
+        agent.obs_norm.var = ckpt.tensor("obs_norm.var", obs_dim, path)?.to_vec();
+        agent.obs_norm.count = ckpt.tensor("obs_norm.count", 1, path)?[0];
+        let n = agent.value_adam.m.len();
+        agent.value_adam.m = ckpt.tensor("value_adam.m", n, path)?.to_vec();
+        agent.value_adam.v = ckpt.tensor("value_adam.v", n, path)?.to_vec();
+        agent.value_adam.t = ckpt.tensor("value_adam.t", 1, path)?[0] as u64;
+        Ok(agent)
     }
 }

@@ -2,6 +2,7 @@
 //! [`Agent`] that ties them into one policy-improvement step.
 
 pub mod agent;
+pub mod expert;
 pub mod gae;
 pub mod rollout;
 pub mod trpo;

@@ -1,0 +1,145 @@
+//! N-trajectory evaluation of a policy. Episode j starts from `reset(seed + j)`, so a seed
+//! gives the same episodes however they are spread over threads.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::Serialize;
+
+use crate::envs::{Env, EnvError, MujocoEnv, Task, mujoco_env::load_model};
+use crate::nn::RunningNorm;
+use crate::nn::inference::PolicyWeights;
+
+/// Something that chooses actions from raw observations.
+pub trait Actor: Sync {
+    /// The mean action, or a sample when `noise` is given.
+    fn act(&self, obs: &[f64], noise: Option<&mut ChaCha8Rng>) -> Result<Vec<f64>, String>;
+}
+
+/// A policy snapshot with its observation normaliser.
+pub struct PolicyActor {
+    pub policy: PolicyWeights,
+    pub norm: RunningNorm,
+}
+
+impl Actor for PolicyActor {
+    fn act(&self, obs: &[f64], noise: Option<&mut ChaCha8Rng>) -> Result<Vec<f64>, String> {
+        let (mean, log_std) = self.policy.dist(&self.norm.normalize(obs));
+        Ok(match noise {
+            None => mean,
+            Some(rng) => mean
+                .iter()
+                .zip(&log_std)
+                .map(|(m, s)| {
+                    let eps: f64 = StandardNormal.sample(rng);
+                    m + s.exp() * eps
+                })
+                .collect(),
+        })
+    }
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct EvalResult {
+    pub env: &'static str,
+    pub episodes: usize,
+    pub mean: f64,
+    pub std: f64,
+    pub min: f64,
+    pub max: f64,
+    pub mean_length: f64,
+    #[serde(skip)]
+    pub returns: Vec<f64>,
+    #[serde(skip)]
+    pub lengths: Vec<usize>,
+}
+
+impl EvalResult {
+    pub fn from_episodes(env: &'static str, returns: Vec<f64>, lengths: Vec<usize>) -> Self {
+        let n = returns.len().max(1) as f64;
+        let mean = returns.iter().sum::<f64>() / n;
+        // Population std over trajectories, as the paper's Table 1 reports it.
+        let std = (returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n).sqrt();
+        Self {
+            env,
+            episodes: returns.len(),
+            mean,
+            std,
+            min: returns.iter().copied().fold(f64::INFINITY, f64::min),
+            max: returns.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            mean_length: lengths.iter().sum::<usize>() as f64 / n,
+            returns,
+            lengths,
+        }
+    }
+}
+
+/// Runs one episode from `reset(seed)`; actions are clipped to the bounds before stepping.
+pub fn run_episode(env: &mut MujocoEnv, actor: &dyn Actor, seed: u64, stochastic: bool) -> Result<(f64, usize), String> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xe7a1_0000_0000_0000);
+    env.reset(Some(seed));
+    let (low, high) = (env.action_low().to_vec(), env.action_high().to_vec());
+    let (mut ret, mut len) = (0.0, 0);
+    loop {
+        let action = actor.act(env.obs(), stochastic.then_some(&mut rng))?;
+        let clipped: Vec<f64> = action.iter().zip(low.iter().zip(&high)).map(|(a, (l, h))| a.clamp(*l, *h)).collect();
+        let step = env.step(&clipped).map_err(|e: EnvError| e.to_string())?;
+        ret += step.reward;
+        len += 1;
+        if step.done() {
+            return Ok((ret, len));
+        }
+    }
+}
+
+/// Evaluates `actor` over `episodes` episodes on `workers` threads.
+pub fn evaluate(
+    task: &'static dyn Task,
+    actor: &dyn Actor,
+    episodes: usize,
+    seed: u64,
+    stochastic: bool,
+    workers: usize,
+) -> Result<EvalResult, String> {
+    let model = load_model(task.spec()).map_err(|e| e.to_string())?;
+    let workers = workers.clamp(1, episodes.max(1));
+    let mut results: Vec<Result<(f64, usize), String>> = Vec::new();
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..workers)
+            .map(|w| {
+                let model = model.clone();
+                scope.spawn(move || {
+                    let mut env = MujocoEnv::with_model(task, model).map_err(|e| e.to_string())?;
+                    (w..episodes)
+                        .step_by(workers)
+                        .map(|j| Ok((j, run_episode(&mut env, actor, seed + j as u64, stochastic)?)))
+                        .collect::<Result<Vec<_>, String>>()
+                })
+            })
+            .collect();
+        let mut by_episode = vec![None; episodes];
+        for h in handles {
+            match h.join().expect("evaluation thread panicked") {
+                Ok(list) => list.into_iter().for_each(|(j, r)| by_episode[j] = Some(r)),
+                Err(e) => results.push(Err(e)),
+            }
+        }
+        if results.is_empty() {
+            results = by_episode.into_iter().map(|r| Ok(r.expect("every episode ran"))).collect();
+        }
+    });
+    let (returns, lengths) = results.into_iter().collect::<Result<Vec<_>, String>>()?.into_iter().unzip();
+    Ok(EvalResult::from_episodes(task.spec().id, returns, lengths))
+}
+
+/// The task and policy of a checkpoint (an expert's or an imitator's).
+pub fn load_policy(path: &std::path::Path) -> anyhow::Result<(&'static dyn Task, PolicyActor, crate::checkpoint::Checkpoint)> {
+    let ckpt = crate::checkpoint::Checkpoint::load(path)?;
+    let shown = path.display().to_string();
+    let env = ckpt.meta("env").ok_or_else(|| anyhow::anyhow!("{shown}: no env in its metadata"))?;
+    let task = crate::envs::task_by_name(env)?;
+    let spec = task.spec();
+    let agent = crate::rl::Agent::read_from(&ckpt, spec.obs_dim, spec.act_dim, candle_core::DType::F64, &shown)?;
+    let actor = PolicyActor { policy: agent.policy_weights()?, norm: agent.obs_norm };
+    Ok((task, actor, ckpt))
+}

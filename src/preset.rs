@@ -1,0 +1,71 @@
+//! Per-task presets (`models/<task>.toml`): network sizes and each algorithm's hyperparameters.
+//! They are embedded in the binary, so `zoo` runs from any folder.
+
+use serde::Deserialize;
+
+use crate::rl::{AgentConfig, TrpoConfig};
+
+/// Training an expert by TRPO on the true reward (`zoo expert`).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExpertPreset {
+    pub total_steps: usize,
+    pub batch: usize,
+    pub n_envs: usize,
+    pub policy_hidden: Vec<usize>,
+    pub value_hidden: Vec<usize>,
+    pub state_dependent_std: bool,
+    pub gamma: f64,
+    pub lambda: f64,
+    pub max_kl: f64,
+    pub cg_iters: usize,
+    pub cg_damping: f64,
+    pub fvp_subsample: usize,
+    pub value_lr: f64,
+    pub value_epochs: usize,
+    pub value_minibatch: usize,
+    pub checkpoint_every: usize,
+}
+
+impl ExpertPreset {
+    pub fn agent_config(&self) -> AgentConfig {
+        AgentConfig {
+            policy_hidden: self.policy_hidden.clone(),
+            value_hidden: self.value_hidden.clone(),
+            state_dependent_std: self.state_dependent_std,
+            gamma: self.gamma,
+            lambda: self.lambda,
+            trpo: TrpoConfig {
+                max_kl: self.max_kl,
+                cg_iters: self.cg_iters,
+                cg_damping: self.cg_damping,
+                fvp_subsample: self.fvp_subsample,
+                line_search_steps: 10,
+            },
+            value_lr: self.value_lr,
+            value_epochs: self.value_epochs,
+            value_minibatch: self.value_minibatch,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Preset {
+    pub env: String,
+    pub expert: ExpertPreset,
+}
+
+const PRESETS: [(&str, &str); 5] = [
+    ("Hopper-v5", include_str!("../models/hopper.toml")),
+    ("Walker2d-v5", include_str!("../models/walker2d.toml")),
+    ("HalfCheetah-v5", include_str!("../models/halfcheetah.toml")),
+    ("Ant-v5", include_str!("../models/ant.toml")),
+    ("Humanoid-v5", include_str!("../models/humanoid.toml")),
+];
+
+/// The preset of a task, by its Gymnasium id.
+pub fn preset(env_id: &str) -> Preset {
+    let (_, text) = PRESETS.iter().find(|(id, _)| *id == env_id).expect("every task has a preset");
+    toml::from_str(text).unwrap_or_else(|e| panic!("models preset for {env_id} does not parse: {e}"))
+}
