@@ -6,8 +6,9 @@
 
 pub mod bench;
 pub mod checkpoint;
-pub mod eval;
-pub mod preset;
 pub mod envs;
+pub mod eval;
+pub mod imitation;
 pub mod nn;
+pub mod preset;
 pub mod rl;

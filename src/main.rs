@@ -28,6 +28,8 @@ enum Command {
     Expert(ExpertArgs),
     /// Evaluate a checkpoint's policy over N episodes.
     Eval(EvalArgs),
+    /// Record demonstrations from a checkpoint's policy.
+    Demos(DemosArgs),
     /// Throughput benchmarks, each with its same-run reference.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -72,6 +74,22 @@ struct EvalArgs {
     json: bool,
 }
 
+#[derive(Args)]
+struct DemosArgs {
+    #[arg(long)]
+    checkpoint: PathBuf,
+    #[arg(long, default_value_t = 25)]
+    episodes: usize,
+    /// Episode j starts from reset(seed + j).
+    #[arg(long, default_value_t = 1000)]
+    seed: u64,
+    /// Sample actions instead of taking the mean.
+    #[arg(long)]
+    stochastic: bool,
+    #[arg(long)]
+    out: PathBuf,
+}
+
 #[derive(Subcommand)]
 enum EnvCommand {
     /// List the tasks with their dimensions.
@@ -91,6 +109,24 @@ enum EnvCommand {
 enum BenchCommand {
     /// Env steps/s: a bare mj_step loop, one env, and the vectorised env.
     Env(BenchEnvArgs),
+    /// TRPO update times at batch 1000 and 5000, and a whole 1000-step iteration against its
+    /// bare physics time.
+    Trpo(BenchTrpoArgs),
+}
+
+#[derive(Args)]
+struct BenchTrpoArgs {
+    #[arg(long, default_value = "hopper")]
+    env: String,
+    #[arg(long, default_value_t = 8)]
+    vec_envs: usize,
+    #[arg(long, default_value_t = 2)]
+    workers: usize,
+    /// Repetitions of each measurement (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    repeats: usize,
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -161,9 +197,13 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Expert(args) => {
             let task = envs::task_by_name(&args.env)?;
             let preset = zoo::preset::preset(task.spec().id);
-            let out = args
-                .out
-                .unwrap_or_else(|| PathBuf::from(format!("checkpoints/runs/{}-expert-s{}", task.spec().name, args.seed)));
+            let out = args.out.unwrap_or_else(|| {
+                PathBuf::from(format!(
+                    "checkpoints/runs/{}-expert-s{}",
+                    task.spec().name,
+                    args.seed
+                ))
+            });
             let opts = zoo::rl::expert::ExpertOptions {
                 seed: args.seed,
                 out,
@@ -178,14 +218,85 @@ fn run(cli: Cli) -> Result<ExitCode> {
         }
         Command::Eval(args) => {
             let (task, actor, _) = zoo::eval::load_policy(&args.checkpoint)?;
-            let r = zoo::eval::evaluate(task, &actor, args.episodes, args.seed, args.stochastic, args.workers)
-                .map_err(anyhow::Error::msg)?;
+            let r = zoo::eval::evaluate(
+                task,
+                &actor,
+                args.episodes,
+                args.seed,
+                args.stochastic,
+                args.workers,
+            )
+            .map_err(anyhow::Error::msg)?;
             println!(
                 "{}: {} episodes, return {:.2} ± {:.2} (min {:.2}, max {:.2}), mean length {:.1}",
                 r.env, r.episodes, r.mean, r.std, r.min, r.max, r.mean_length
             );
             if args.json {
                 println!("{}", serde_json::to_string(&r)?);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Demos(args) => {
+            let (task, actor, _) = zoo::eval::load_policy(&args.checkpoint)?;
+            let demos = zoo::imitation::Demonstrations::record(
+                task,
+                &actor,
+                args.episodes,
+                args.seed,
+                args.stochastic,
+            )?;
+            demos.save(&args.out, &args.checkpoint.display().to_string(), args.seed)?;
+            let (mean, n) = (demos.mean_return(), demos.episode_returns.len() as f64);
+            let std = (demos
+                .episode_returns
+                .iter()
+                .map(|r| (r - mean).powi(2))
+                .sum::<f64>()
+                / n)
+                .sqrt();
+            println!(
+                "{}: {} trajectories, {} pairs, return {mean:.2} ± {std:.2} -> {}",
+                demos.env,
+                demos.episode_lengths.len(),
+                demos.len(),
+                args.out.display()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bench(BenchCommand::Trpo(args)) => {
+            let task = envs::task_by_name(&args.env)?;
+            let b = zoo::bench::trpo::bench_trpo(
+                task,
+                args.vec_envs,
+                args.workers,
+                args.repeats.max(1),
+            )?;
+            println!("{} (median of {} runs):", b.env, args.repeats.max(1));
+            println!(
+                "  TRPO step, batch 1000      {:>8.1} ms",
+                1e3 * b.trpo_step_1000_s
+            );
+            println!(
+                "  TRPO step, batch 5000      {:>8.1} ms",
+                1e3 * b.trpo_step_5000_s
+            );
+            println!(
+                "  whole update, batch 1000   {:>8.1} ms",
+                1e3 * b.update_1000_s
+            );
+            println!(
+                "  whole update, batch 5000   {:>8.1} ms",
+                1e3 * b.update_5000_s
+            );
+            println!(
+                "  1000-step iteration        {:>8.1} ms  (rollout {:.1} ms; bare physics {:.1} ms; {:.2}x physics)",
+                1e3 * b.iteration_s,
+                1e3 * b.rollout_s,
+                1e3 * b.physics_s,
+                b.ratio_to_physics
+            );
+            if args.json {
+                println!("{}", serde_json::to_string(&b)?);
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -127,3 +127,31 @@ pub fn bench_env(
         ratio_vec_to_env: vec / single,
     })
 }
+
+/// Seconds a bare `mj_step` × frame-skip loop takes over a rollout's steps, on one thread: the
+/// same actions (clipped, as the env got them), from the rollout's first states.
+pub fn bare_physics_seconds(
+    task: &'static dyn Task,
+    rollout: &crate::rl::Rollout,
+) -> Result<f64, EnvError> {
+    let env = MujocoEnv::new(task)?;
+    let spec = env.spec();
+    let mut data = MjData::new(env.model().clone());
+    data.forward();
+    let (low, high) = (env.action_low().to_vec(), env.action_high().to_vec());
+    let clipped: Vec<f64> = rollout
+        .actions
+        .iter()
+        .enumerate()
+        .map(|(j, a)| a.clamp(low[j % spec.act_dim], high[j % spec.act_dim]))
+        .collect();
+    let ((), seconds) = time(|| {
+        for action in clipped.chunks(spec.act_dim) {
+            data.ctrl_mut().copy_from_slice(action);
+            for _ in 0..spec.frame_skip {
+                data.step();
+            }
+        }
+    });
+    Ok(seconds)
+}

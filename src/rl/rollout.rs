@@ -39,11 +39,16 @@ impl Rollout {
     }
 
     pub fn done(&self) -> Vec<bool> {
-        self.terminated.iter().zip(&self.truncated).map(|(a, b)| *a || *b).collect()
+        self.terminated
+            .iter()
+            .zip(&self.truncated)
+            .map(|(a, b)| *a || *b)
+            .collect()
     }
 
     pub fn mean_episode_return(&self) -> Option<f64> {
-        (!self.episodes.is_empty()).then(|| self.episodes.iter().map(|e| e.0).sum::<f64>() / self.episodes.len() as f64)
+        (!self.episodes.is_empty())
+            .then(|| self.episodes.iter().map(|e| e.0).sum::<f64>() / self.episodes.len() as f64)
     }
 
     /// The steps of each trajectory segment (an episode, or the part of one inside this batch),
@@ -78,12 +83,22 @@ pub struct Sampler {
 }
 
 impl Sampler {
-    pub fn new(task: &'static dyn Task, n_envs: usize, workers: usize, seed: u64) -> Result<Self, EnvError> {
+    pub fn new(
+        task: &'static dyn Task,
+        n_envs: usize,
+        workers: usize,
+        seed: u64,
+    ) -> Result<Self, EnvError> {
         let vec_env = VecEnv::new(task, n_envs, workers, seed)?;
         let (low, high) = vec_env.action_bounds();
         // The action noise has its own stream, apart from the envs' reset noise.
         let rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_ac71_0000_0000);
-        Ok(Self { vec_env, rng, low, high })
+        Ok(Self {
+            vec_env,
+            rng,
+            low,
+            high,
+        })
     }
 
     pub fn rng(&self) -> &ChaCha8Rng {
@@ -95,7 +110,12 @@ impl Sampler {
     }
 
     /// Draws at least `min_steps` env steps (rounded up to a multiple of the env count).
-    pub fn collect(&mut self, policy: &PolicyWeights, norm: &RunningNorm, min_steps: usize) -> Result<Rollout, EnvError> {
+    pub fn collect(
+        &mut self,
+        policy: &PolicyWeights,
+        norm: &RunningNorm,
+        min_steps: usize,
+    ) -> Result<Rollout, EnvError> {
         let spec = self.vec_env.spec();
         let (n, obs_dim, act_dim) = (self.vec_env.num_envs(), spec.obs_dim, spec.act_dim);
         let steps = min_steps.div_ceil(n);
@@ -132,8 +152,13 @@ impl Sampler {
                 if let Some(ep) = s.episode {
                     r.episodes.push(ep);
                 }
-                let next = if s.done() { self.vec_env.final_obs() } else { self.vec_env.obs() };
-                r.next_obs.extend_from_slice(&next[i * obs_dim..(i + 1) * obs_dim]);
+                let next = if s.done() {
+                    self.vec_env.final_obs()
+                } else {
+                    self.vec_env.obs()
+                };
+                r.next_obs
+                    .extend_from_slice(&next[i * obs_dim..(i + 1) * obs_dim]);
             }
             r.obs.extend_from_slice(&obs);
         }

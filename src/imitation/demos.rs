@@ -1,0 +1,162 @@
+//! Expert demonstrations: state-action pairs grouped into trajectories.
+//!
+//! Stored as a safetensors file with tensors `obs` `[N, obs_dim]`, `actions` `[N, act_dim]`,
+//! `episode_lengths` `[E]` and `episode_returns` `[E]`, and metadata `format` = `zoo-demos`,
+//! `env`, `source` and `seed`.
+
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::checkpoint::Checkpoint;
+use crate::envs::{Env, MujocoEnv, Task};
+use crate::eval::Actor;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Demonstrations {
+    pub env: String,
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    /// Raw observations, row-major.
+    pub obs: Vec<f64>,
+    /// The actions the expert took (clipped to the bounds, as the env got them).
+    pub actions: Vec<f64>,
+    pub episode_lengths: Vec<usize>,
+    pub episode_returns: Vec<f64>,
+}
+
+pub const FORMAT: &str = "zoo-demos";
+
+impl Demonstrations {
+    pub fn len(&self) -> usize {
+        self.episode_lengths.iter().sum()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    pub fn mean_return(&self) -> f64 {
+        self.episode_returns.iter().sum::<f64>() / self.episode_returns.len().max(1) as f64
+    }
+
+    /// Index ranges of each trajectory.
+    pub fn trajectories(&self) -> Vec<std::ops::Range<usize>> {
+        let mut start = 0;
+        self.episode_lengths
+            .iter()
+            .map(|&len| {
+                let r = start..start + len;
+                start += len;
+                r
+            })
+            .collect()
+    }
+
+    /// Records `episodes` episodes of `actor`; episode j starts from `reset(seed + j)`.
+    pub fn record(
+        task: &'static dyn Task,
+        actor: &dyn Actor,
+        episodes: usize,
+        seed: u64,
+        stochastic: bool,
+    ) -> Result<Self> {
+        let mut env = MujocoEnv::new(task)?;
+        let spec = task.spec();
+        let (low, high) = (env.action_low().to_vec(), env.action_high().to_vec());
+        let mut demos = Demonstrations {
+            env: spec.id.to_string(),
+            obs_dim: spec.obs_dim,
+            act_dim: spec.act_dim,
+            obs: Vec::new(),
+            actions: Vec::new(),
+            episode_lengths: Vec::new(),
+            episode_returns: Vec::new(),
+        };
+        for j in 0..episodes {
+            let episode_seed = seed + j as u64;
+            let mut rng = ChaCha8Rng::seed_from_u64(episode_seed ^ 0xd3_0000_0000);
+            env.reset(Some(episode_seed));
+            let (mut ret, mut len) = (0.0, 0);
+            loop {
+                let obs = env.obs().to_vec();
+                let action = actor
+                    .act(&obs, stochastic.then_some(&mut rng))
+                    .map_err(anyhow::Error::msg)?;
+                let clipped: Vec<f64> = action
+                    .iter()
+                    .zip(low.iter().zip(&high))
+                    .map(|(a, (l, h))| a.clamp(*l, *h))
+                    .collect();
+                let step = env.step(&clipped)?;
+                demos.obs.extend_from_slice(&obs);
+                demos.actions.extend_from_slice(&clipped);
+                ret += step.reward;
+                len += 1;
+                if step.done() {
+                    break;
+                }
+            }
+            demos.episode_lengths.push(len);
+            demos.episode_returns.push(ret);
+        }
+        Ok(demos)
+    }
+
+    pub fn save(&self, path: &Path, source: &str, seed: u64) -> Result<()> {
+        let mut file = Checkpoint::new(&self.env, "demos");
+        file.set_meta("format", FORMAT);
+        file.set_meta("source", source);
+        file.set_meta("seed", seed);
+        let n = self.len();
+        file.insert("obs", vec![n, self.obs_dim], self.obs.clone());
+        file.insert("actions", vec![n, self.act_dim], self.actions.clone());
+        file.insert_vec(
+            "episode_lengths",
+            self.episode_lengths.iter().map(|&l| l as f64).collect(),
+        );
+        file.insert_vec("episode_returns", self.episode_returns.clone());
+        file.save(path)?;
+        Ok(())
+    }
+
+    /// Loads our safetensors format, or a baselines-style `.npz` (`obs`, `acs`, `ep_rets`, …).
+    pub fn load(path: &Path) -> Result<Self> {
+        let shown = path.display().to_string();
+        if path.extension().is_some_and(|e| e == "npz") {
+            bail!(
+                "{shown}: .npz import is not supported yet; convert it to zoo's safetensors demos"
+            );
+        }
+        let file = Checkpoint::load_as(path, FORMAT)?;
+        let env = file
+            .meta("env")
+            .context("demonstrations without env")?
+            .to_string();
+        let task = crate::envs::task_by_name(&env)?;
+        let spec = task.spec();
+        let lengths: Vec<usize> = file
+            .tensors
+            .get("episode_lengths")
+            .context("no episode_lengths")?
+            .data
+            .iter()
+            .map(|&l| l as usize)
+            .collect();
+        let n: usize = lengths.iter().sum();
+        let demos = Demonstrations {
+            env: spec.id.to_string(),
+            obs_dim: spec.obs_dim,
+            act_dim: spec.act_dim,
+            obs: file.tensor("obs", n * spec.obs_dim, &shown)?.to_vec(),
+            actions: file.tensor("actions", n * spec.act_dim, &shown)?.to_vec(),
+            episode_returns: file
+                .tensor("episode_returns", lengths.len(), &shown)?
+                .to_vec(),
+            episode_lengths: lengths,
+        };
+        Ok(demos)
+    }
+}
