@@ -7,6 +7,9 @@ use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 
 use zoo::envs::{self, trace};
+use zoo::imitation::Demonstrations;
+use zoo::imitation::discriminator::Likelihood;
+use zoo::imitation::trainer::{Algo, TrainOptions};
 
 #[derive(Parser)]
 #[command(
@@ -24,6 +27,8 @@ enum Command {
     /// Environment tools: list the tasks, replay a Gymnasium reference trace.
     #[command(subcommand)]
     Env(EnvCommand),
+    /// Train an imitator (BGAIL by default) from expert demonstrations.
+    Train(TrainArgs),
     /// Train an expert by TRPO on the true reward.
     Expert(ExpertArgs),
     /// Evaluate a checkpoint's policy over N episodes.
@@ -33,6 +38,43 @@ enum Command {
     /// Throughput benchmarks, each with its same-run reference.
     #[command(subcommand)]
     Bench(BenchCommand),
+}
+
+#[derive(Args)]
+struct TrainArgs {
+    #[arg(long, default_value = "hopper")]
+    env: String,
+    #[arg(long, value_enum, default_value_t = Algo::Bgail)]
+    algo: Algo,
+    /// Discriminator particles K (default: the algorithm's preset; 1 is GAIL).
+    #[arg(long)]
+    particles: Option<usize>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Iterations (default: the preset's, e.g. 4001 on Hopper).
+    #[arg(long)]
+    iters: Option<usize>,
+    /// Agent pairs per iteration (default: the algorithm's preset).
+    #[arg(long)]
+    batch: Option<usize>,
+    /// Demonstrations (default: the shipped checkpoints/experts/<env>-demos.safetensors).
+    #[arg(long)]
+    demos: Option<PathBuf>,
+    /// Use only the first N demonstration trajectories.
+    #[arg(long)]
+    trajectories: Option<usize>,
+    /// Discriminator likelihood: the surrogate sum (eq. 17) or eq. 19's log-sum-exp.
+    #[arg(long, value_enum)]
+    likelihood: Option<Likelihood>,
+    /// Output folder (default: checkpoints/runs/<env>-<algo>-s<seed>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue from <out>/last.safetensors.
+    #[arg(long)]
+    resume: bool,
+    /// Env worker threads.
+    #[arg(long, default_value_t = 2)]
+    workers: usize,
 }
 
 #[derive(Args)]
@@ -147,6 +189,21 @@ struct BenchEnvArgs {
     json: bool,
 }
 
+/// Where `zoo train` puts a run by default.
+fn run_dir(env: &str, algo: &str, seed: u64) -> PathBuf {
+    PathBuf::from(format!("checkpoints/runs/{env}-{algo}-s{seed}"))
+}
+
+/// The shipped demonstrations of a task: in ./checkpoints/experts, or in the source tree the
+/// binary was built from.
+fn shipped_demos(env: &str) -> PathBuf {
+    let relative = PathBuf::from(format!("checkpoints/experts/{env}-demos.safetensors"));
+    if relative.exists() {
+        return relative;
+    }
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(relative)
+}
+
 fn main() -> ExitCode {
     // candle keeps gradient graphs (for double-backprop Fisher-vector products) only where a
     // thread sees this before its first backward pass; set it before any thread starts.
@@ -194,6 +251,55 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 ExitCode::FAILURE
             })
         }
+        Command::Train(args) => {
+            let task = envs::task_by_name(&args.env)?;
+            let spec = task.spec();
+            let demos_path = args.demos.unwrap_or_else(|| shipped_demos(spec.name));
+            let mut demos = Demonstrations::load(&demos_path).context(
+                "loading demonstrations (record some with `zoo demos`, or pass --demos)",
+            )?;
+            if let Some(n) = args.trajectories {
+                demos = demos.first_trajectories(n)?;
+            }
+            let preset = zoo::preset::preset(spec.id);
+            if args.algo == Algo::Bc {
+                let out = args
+                    .out
+                    .unwrap_or_else(|| run_dir(spec.name, "bc", args.seed));
+                let last = zoo::imitation::bc::train_bc(task, &demos, &preset, args.seed, &out)?;
+                println!("behaviour-cloning checkpoint: {}", last.display());
+                return Ok(ExitCode::SUCCESS);
+            }
+            let mut config = preset.imitation_config(args.algo);
+            if let Some(k) = args.particles {
+                anyhow::ensure!(k >= 1, "--particles must be at least 1");
+                config.disc.particles = k;
+            }
+            if let Some(n) = args.iters {
+                config.iterations = n;
+            }
+            if let Some(b) = args.batch {
+                anyhow::ensure!(b >= 1, "--batch must be at least 1");
+                config.batch = b;
+            }
+            if let Some(l) = args.likelihood {
+                config.disc.likelihood = l;
+            }
+            let out = args
+                .out
+                .unwrap_or_else(|| run_dir(spec.name, args.algo.name(), args.seed));
+            let opts = TrainOptions {
+                seed: args.seed,
+                out,
+                resume: args.resume,
+                workers: args.workers,
+                progress: true,
+                stop_after: None,
+            };
+            let last = zoo::imitation::trainer::train(task, &demos, config, &opts)?;
+            println!("{} on {}: {}", args.algo.name(), spec.id, last.display());
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Expert(args) => {
             let task = envs::task_by_name(&args.env)?;
             let preset = zoo::preset::preset(task.spec().id);
@@ -238,13 +344,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
         }
         Command::Demos(args) => {
             let (task, actor, _) = zoo::eval::load_policy(&args.checkpoint)?;
-            let demos = zoo::imitation::Demonstrations::record(
-                task,
-                &actor,
-                args.episodes,
-                args.seed,
-                args.stochastic,
-            )?;
+            let demos =
+                Demonstrations::record(task, &actor, args.episodes, args.seed, args.stochastic)?;
             demos.save(&args.out, &args.checkpoint.display().to_string(), args.seed)?;
             let (mean, n) = (demos.mean_return(), demos.episode_returns.len() as f64);
             let std = (demos

@@ -3,6 +3,8 @@
 
 use serde::Deserialize;
 
+use crate::imitation::discriminator::{DiscConfig, Likelihood};
+use crate::imitation::trainer::{Algo, ImitationConfig};
 use crate::rl::{AgentConfig, TrpoConfig};
 
 /// Training an expert by TRPO on the true reward (`zoo expert`).
@@ -49,11 +51,99 @@ impl ExpertPreset {
     }
 }
 
+/// The settings of one imitation algorithm on a task.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AlgoPreset {
+    pub particles: usize,
+    pub likelihood: Likelihood,
+    /// σ of a Gaussian prior on the discriminator parameters; absent is uninformative.
+    pub prior_std: Option<f64>,
+    pub disc_updates: usize,
+    pub disc_lr: f64,
+    pub entropy_bonus: f64,
+    pub state_dependent_std: bool,
+    pub batch: usize,
+    pub expert_subsample: usize,
+}
+
+/// What the imitation algorithms share on a task: the TRPO generator and the run length.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImitationPreset {
+    pub iterations: usize,
+    pub n_envs: usize,
+    pub checkpoint_every: usize,
+    pub policy_hidden: Vec<usize>,
+    pub value_hidden: Vec<usize>,
+    pub disc_hidden: Vec<usize>,
+    pub gamma: f64,
+    pub lambda: f64,
+    pub max_kl: f64,
+    pub cg_iters: usize,
+    pub cg_damping: f64,
+    pub fvp_subsample: usize,
+    pub value_lr: f64,
+    pub value_epochs: usize,
+    pub value_minibatch: usize,
+}
+
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Preset {
     pub env: String,
     pub expert: ExpertPreset,
+    pub imitation: ImitationPreset,
+    pub bgail: AlgoPreset,
+    pub gail: AlgoPreset,
+    #[serde(rename = "gail-vanilla")]
+    pub gail_vanilla: AlgoPreset,
+}
+
+impl Preset {
+    /// The full training configuration of `algo` (not `bc`, which has no generator).
+    pub fn imitation_config(&self, algo: Algo) -> ImitationConfig {
+        let a = match algo {
+            Algo::Bgail => &self.bgail,
+            Algo::Gail => &self.gail,
+            Algo::GailVanilla | Algo::Bc => &self.gail_vanilla,
+        };
+        let i = &self.imitation;
+        ImitationConfig {
+            algo,
+            agent: AgentConfig {
+                policy_hidden: i.policy_hidden.clone(),
+                value_hidden: i.value_hidden.clone(),
+                state_dependent_std: a.state_dependent_std,
+                gamma: i.gamma,
+                lambda: i.lambda,
+                trpo: TrpoConfig {
+                    max_kl: i.max_kl,
+                    cg_iters: i.cg_iters,
+                    cg_damping: i.cg_damping,
+                    fvp_subsample: i.fvp_subsample,
+                    line_search_steps: 10,
+                },
+                value_lr: i.value_lr,
+                value_epochs: i.value_epochs,
+                value_minibatch: i.value_minibatch,
+            },
+            disc: DiscConfig {
+                particles: a.particles,
+                hidden: i.disc_hidden.clone(),
+                lr: a.disc_lr,
+                updates: a.disc_updates,
+                entropy_bonus: a.entropy_bonus,
+                likelihood: a.likelihood,
+                prior_std: a.prior_std,
+            },
+            batch: a.batch,
+            n_envs: i.n_envs,
+            iterations: i.iterations,
+            expert_subsample: a.expert_subsample,
+            checkpoint_every: i.checkpoint_every,
+        }
+    }
 }
 
 const PRESETS: [(&str, &str); 5] = [

@@ -16,7 +16,7 @@ pub mod trace;
 mod vec_env;
 mod walker2d;
 
-pub use mujoco_env::{MujocoEnv, Task, TaskSpec};
+pub use mujoco_env::{EnvSnapshot, MujocoEnv, Task, TaskSpec};
 pub use vec_env::{VecEnv, VecStep};
 
 use thiserror::Error;

@@ -100,9 +100,25 @@ pub struct MujocoEnv {
     action_high: Vec<f64>,
     rng: ChaCha8Rng,
     elapsed: usize,
+    /// The task's position after the latest reset or step: the next step's "before".
+    position: [f64; 2],
     obs: Vec<f64>,
     info: Info,
 }
+
+/// Everything needed to continue an env bit for bit: MuJoCo's full integration state plus
+/// what the env itself carries between steps.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EnvSnapshot {
+    pub mujoco_state: Vec<f64>,
+    pub obs: Vec<f64>,
+    pub position: [f64; 2],
+    pub elapsed: usize,
+    pub rng_seed: [u8; 32],
+    pub rng_word_pos: u128,
+}
+
+const STATE_SPEC: u32 = mujoco_rs::mujoco_c::mjtState::mjSTATE_INTEGRATION as u32;
 
 impl MujocoEnv {
     pub fn new(task: &'static dyn Task) -> Result<Self, EnvError> {
@@ -144,6 +160,7 @@ impl MujocoEnv {
             action_high,
             rng: ChaCha8Rng::seed_from_u64(0),
             elapsed: 0,
+            position: [0.0; 2],
             obs: Vec::with_capacity(spec.obs_dim),
             info: Info::default(),
         };
@@ -213,7 +230,47 @@ impl MujocoEnv {
         self.data.forward();
         self.elapsed = 0;
         self.info.clear();
+        self.position = self.task.position(&self.model, &self.data);
         self.task.observe(&self.data, &mut self.obs);
+    }
+
+    pub fn snapshot(&self) -> EnvSnapshot {
+        EnvSnapshot {
+            mujoco_state: self.data.state(STATE_SPEC).to_vec(),
+            obs: self.obs.clone(),
+            position: self.position,
+            elapsed: self.elapsed,
+            rng_seed: self.rng.get_seed(),
+            rng_word_pos: self.rng.get_word_pos(),
+        }
+    }
+
+    /// Restores a [`Self::snapshot`]. Derived quantities (xpos, cinert, …) are not part of
+    /// MuJoCo's state, but the next `mj_step` recomputes them before using them, and the obs and
+    /// position they gave are restored from the snapshot.
+    pub fn restore(&mut self, snap: &EnvSnapshot) -> Result<(), EnvError> {
+        let expected = self.model.state_size(STATE_SPEC);
+        if snap.mujoco_state.len() != expected || snap.obs.len() != self.spec.obs_dim {
+            return Err(EnvError::StateLength {
+                env: self.spec.id,
+                what: "snapshot",
+                expected,
+                got: snap.mujoco_state.len(),
+            });
+        }
+        self.data
+            .set_state(&snap.mujoco_state, STATE_SPEC)
+            .map_err(|e| EnvError::Model {
+                env: self.spec.id,
+                message: e.to_string(),
+            })?;
+        self.obs.clone_from(&snap.obs);
+        self.position = snap.position;
+        self.elapsed = snap.elapsed;
+        self.rng = ChaCha8Rng::from_seed(snap.rng_seed);
+        self.rng.set_word_pos(snap.rng_word_pos);
+        self.info.clear();
+        Ok(())
     }
 
     fn check_action(&self, action: &[f64]) -> Result<(), EnvError> {
@@ -263,7 +320,7 @@ impl Env for MujocoEnv {
 
     fn step(&mut self, action: &[f64]) -> Result<Step, EnvError> {
         self.check_action(action)?;
-        let position_before = self.task.position(&self.model, &self.data);
+        let position_before = self.position;
         // Gymnasium's do_simulation: ctrl, mj_step × frame_skip, then mj_rnePostConstraint so
         // that cfrc_ext holds this step's contact forces. Nothing is recomputed afterwards:
         // obs and reward read xpos/cinert/cvel as mj_step's last forward pass left them.
@@ -275,6 +332,7 @@ impl Env for MujocoEnv {
         self.elapsed += 1;
 
         let position_after = self.task.position(&self.model, &self.data);
+        self.position = position_after;
         let velocity = [
             (position_after[0] - position_before[0]) / self.dt,
             (position_after[1] - position_before[1]) / self.dt,

@@ -13,7 +13,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::{self, JoinHandle};
 use std::time::{Duration, Instant};
 
-use super::mujoco_env::{MujocoEnv, Task, TaskSpec, load_model};
+use super::mujoco_env::{EnvSnapshot, MujocoEnv, Task, TaskSpec, load_model};
 use super::{Env, EnvError};
 
 /// What one env of a [`VecEnv`] did in one lockstep step.
@@ -233,6 +233,42 @@ impl VecEnv {
         let chunk = self.shared.chunk(0);
         let env = &chunk.slots[0].env;
         (env.action_low().to_vec(), env.action_high().to_vec())
+    }
+
+    /// Every env's state with its running episode return and length, for exact resumption.
+    pub fn snapshots(&self) -> Vec<(EnvSnapshot, f64, usize)> {
+        (0..self.shared.chunks.len())
+            .flat_map(|k| {
+                let chunk = self.shared.chunk(k);
+                chunk
+                    .slots
+                    .iter()
+                    .map(|s| (s.env.snapshot(), s.episode_return, s.episode_length))
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    }
+
+    pub fn restore(&mut self, snapshots: &[(EnvSnapshot, f64, usize)]) -> Result<(), EnvError> {
+        if snapshots.len() != self.num_envs {
+            return Err(EnvError::StateLength {
+                env: self.spec.id,
+                what: "env snapshots",
+                expected: self.num_envs,
+                got: snapshots.len(),
+            });
+        }
+        let mut next = snapshots.iter();
+        for k in 0..self.shared.chunks.len() {
+            let mut chunk = self.shared.chunk(k);
+            for slot in &mut chunk.slots {
+                let (snap, ret, len) = next.next().expect("counted above");
+                slot.env.restore(snap)?;
+                slot.episode_return = *ret;
+                slot.episode_length = *len;
+            }
+        }
+        self.gather()
     }
 
     /// Steps every env with its row of `actions` (row-major `[num_envs × act_dim]`), resetting

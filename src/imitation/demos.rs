@@ -42,6 +42,24 @@ impl Demonstrations {
         self.episode_returns.iter().sum::<f64>() / self.episode_returns.len().max(1) as f64
     }
 
+    /// The first `n` trajectories.
+    pub fn first_trajectories(&self, n: usize) -> Result<Self> {
+        if n == 0 || n > self.episode_lengths.len() {
+            bail!(
+                "asked for {n} trajectories; the demonstrations hold {}",
+                self.episode_lengths.len()
+            );
+        }
+        let pairs: usize = self.episode_lengths[..n].iter().sum();
+        Ok(Self {
+            obs: self.obs[..pairs * self.obs_dim].to_vec(),
+            actions: self.actions[..pairs * self.act_dim].to_vec(),
+            episode_lengths: self.episode_lengths[..n].to_vec(),
+            episode_returns: self.episode_returns[..n].to_vec(),
+            ..self.clone()
+        })
+    }
+
     /// Index ranges of each trajectory.
     pub fn trajectories(&self) -> Vec<std::ops::Range<usize>> {
         let mut start = 0;

@@ -1,5 +1,12 @@
-//! Imitation: expert demonstrations, discriminator particles, SVGD, and the GAIL/BGAIL trainer.
+//! Imitation: expert demonstrations, discriminator particles, SVGD, and the GAIL/BGAIL trainer
+//! (Algorithm 1 of the paper).
 
+pub mod bc;
 pub mod demos;
+pub mod discriminator;
+pub mod svgd;
+pub mod trainer;
 
 pub use demos::Demonstrations;
+pub use discriminator::{DiscConfig, Discriminator, Likelihood, PredictiveCost};
+pub use svgd::{Svgd, svgd_direction};

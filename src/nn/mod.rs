@@ -11,12 +11,14 @@ pub mod mlp;
 pub mod normalizer;
 pub mod params;
 pub mod policy;
+pub mod stacked;
 
 pub use adam::Adam;
 pub use mlp::{Linear, Mlp};
 pub use normalizer::RunningNorm;
 pub use params::Params;
 pub use policy::{GaussianPolicy, LogStd};
+pub use stacked::StackedMlp;
 
 use candle_core::{DType, Device, Tensor};
 

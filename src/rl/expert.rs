@@ -91,7 +91,7 @@ pub fn train_expert(
         (agent, 0, 0, 0.0)
     };
     if opts.resume {
-        truncate_metrics(&metrics_path, iteration)?;
+        truncate_metrics(&metrics_path, iteration, METRICS_HEADER)?;
     }
     let total = opts.total_steps.unwrap_or(preset.total_steps);
     // Episodes restart on resume; a fresh seed per start keeps them from repeating.
@@ -138,8 +138,8 @@ pub fn train_expert(
 }
 
 /// Drops metric rows past `iteration`, so a resumed run continues the file cleanly.
-fn truncate_metrics(path: &Path, iteration: usize) -> Result<()> {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|_| format!("{METRICS_HEADER}\n"));
+pub fn truncate_metrics(path: &Path, iteration: usize, header: &str) -> Result<()> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|_| format!("{header}\n"));
     let mut kept: Vec<&str> = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let keep = i == 0

@@ -1,0 +1,301 @@
+//! The discriminator particles φ_1..φ_K and the predictive cost.
+//!
+//! Each particle is a tanh MLP on the normalised pair [s, a] that outputs a logit l; σ(l) is
+//! the probability that the pair came from the expert (label 1; the agent's label is 0). In the
+//! paper's notation D_φ(s, a) = 1 − σ(l) is the probability of the agent, so
+//! - log D = −softplus(l) and log(1 − D) = −softplus(−l);
+//! - the predictive cost (eq. 22) is (1/K) Σ_k log D_k(s, a), and the policy's reward its
+//!   negation (1/K) Σ_k softplus(l_k).
+
+use candle_core::{D, DType, Result, Tensor};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use super::svgd::Svgd;
+use crate::nn::{RunningNorm, StackedMlp, matrix, to_f64};
+
+/// How the log-likelihood of the discriminator parameters is formed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Likelihood {
+    /// The surrogate objective (eq. 14/17): the plain sum over transitions of log D on agent
+    /// pairs and log(1 − D) on expert pairs.
+    Surrogate,
+    /// Eq. 19: log-sum-exp over trajectories of each trajectory's summed log-likelihood,
+    /// separately for agent and expert trajectories.
+    LogSumExp,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DiscConfig {
+    pub particles: usize,
+    pub hidden: Vec<usize>,
+    pub lr: f64,
+    /// SVGD steps per iteration (Algorithm 1's inner loop).
+    pub updates: usize,
+    /// Weight of the mean Bernoulli entropy of the logits, added to the objective.
+    pub entropy_bonus: f64,
+    pub likelihood: Likelihood,
+    /// σ of an isotropic Gaussian prior N(0, σ² I) on each particle; `None` is uninformative.
+    pub prior_std: Option<f64>,
+}
+
+impl Default for DiscConfig {
+    /// The BGAIL authors' settings (DESIGN.md §4).
+    fn default() -> Self {
+        Self {
+            particles: 5,
+            hidden: vec![100, 100],
+            lr: 0.01,
+            updates: 5,
+            entropy_bonus: 1e-3,
+            likelihood: Likelihood::Surrogate,
+            prior_std: None,
+        }
+    }
+}
+
+/// A batch of labelled pairs for the likelihood: normalised inputs and, for eq. 19, the
+/// trajectory segments (index lists) they form.
+pub struct Pairs<'a> {
+    pub obs: &'a [f64],
+    pub actions: &'a [f64],
+    pub segments: &'a [Vec<usize>],
+}
+
+/// The cost of a batch of pairs under every particle.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PredictiveCost {
+    /// (1/K) Σ_k log D_k, per pair.
+    pub cost: Vec<f64>,
+    /// log D_k per pair, row-major `[pairs × K]`.
+    pub particles: Vec<f64>,
+    /// The standard deviation of log D_k across the particles, per pair.
+    pub std: Vec<f64>,
+    pub k: usize,
+}
+
+impl PredictiveCost {
+    /// The policy's reward: the negated cost.
+    pub fn reward(&self) -> Vec<f64> {
+        self.cost.iter().map(|c| -c).collect()
+    }
+
+    /// The mean over pairs of the particles' disagreement.
+    pub fn mean_std(&self) -> f64 {
+        self.std.iter().sum::<f64>() / self.std.len().max(1) as f64
+    }
+}
+
+/// What one SVGD step saw.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct DiscStats {
+    /// Mean binary cross-entropy over agent and expert pairs, averaged over particles.
+    pub loss: f64,
+    /// Mean probability the particles give the expert's pairs of being expert's.
+    pub expert_accuracy: f64,
+    /// Mean probability they give the agent's pairs of being the agent's.
+    pub agent_accuracy: f64,
+    pub bandwidth: f64,
+}
+
+pub struct Discriminator {
+    pub config: DiscConfig,
+    pub nets: StackedMlp,
+    /// Running statistics of [s, a] over agent and expert pairs.
+    pub norm: RunningNorm,
+    pub svgd: Svgd,
+    obs_dim: usize,
+    act_dim: usize,
+}
+
+/// softplus(x) = log(1 + eˣ), computed without overflow.
+fn softplus(x: &Tensor) -> Result<Tensor> {
+    x.relu()? + (x.abs()?.neg()?.exp()? + 1.0)?.log()?
+}
+
+/// log Σ exp over the last axis.
+fn logsumexp(x: &Tensor) -> Result<Tensor> {
+    let max = x.max_keepdim(D::Minus1)?.detach();
+    x.broadcast_sub(&max)?
+        .exp()?
+        .sum_keepdim(D::Minus1)?
+        .log()?
+        .add(&max)?
+        .squeeze(D::Minus1)
+}
+
+impl Discriminator {
+    pub fn new(
+        obs_dim: usize,
+        act_dim: usize,
+        config: DiscConfig,
+        dtype: DType,
+        rng: &mut impl Rng,
+    ) -> Result<Self> {
+        // The authors initialise the logit layer at scale √2.
+        let nets = StackedMlp::new(
+            config.particles,
+            obs_dim + act_dim,
+            &config.hidden,
+            1,
+            2f64.sqrt(),
+            dtype,
+            rng,
+        )?;
+        let svgd = Svgd::new(config.particles, nets.particle_len(), config.lr);
+        Ok(Self {
+            config,
+            nets,
+            norm: RunningNorm::new(obs_dim + act_dim),
+            svgd,
+            obs_dim,
+            act_dim,
+        })
+    }
+
+    pub fn k(&self) -> usize {
+        self.nets.k
+    }
+
+    /// Normalised [s, a] rows as a tensor.
+    fn inputs(&self, obs: &[f64], actions: &[f64]) -> Result<Tensor> {
+        let n = obs.len() / self.obs_dim;
+        let mut rows = Vec::with_capacity(n * (self.obs_dim + self.act_dim));
+        for (o, a) in obs.chunks(self.obs_dim).zip(actions.chunks(self.act_dim)) {
+            rows.extend_from_slice(o);
+            rows.extend_from_slice(a);
+        }
+        self.norm.normalize_in_place(&mut rows);
+        matrix(&rows, n, self.obs_dim + self.act_dim, self.nets.dtype())
+    }
+
+    /// Merges pairs into the input normaliser's statistics.
+    pub fn update_norm(&mut self, obs: &[f64], actions: &[f64]) {
+        let mut rows = Vec::with_capacity(obs.len() + actions.len());
+        for (o, a) in obs.chunks(self.obs_dim).zip(actions.chunks(self.act_dim)) {
+            rows.extend_from_slice(o);
+            rows.extend_from_slice(a);
+        }
+        self.norm.update(&rows);
+    }
+
+    /// Logits of every particle, `[K, B]`.
+    fn logits(&self, x: &Tensor) -> Result<Tensor> {
+        self.nets.forward_shared(x)?.squeeze(D::Minus1)
+    }
+
+    /// The predictive cost of raw (obs, action) pairs (eq. 22).
+    pub fn predictive_cost(&self, obs: &[f64], actions: &[f64]) -> Result<PredictiveCost> {
+        let k = self.k();
+        let log_d = to_f64(&softplus(&self.logits(&self.inputs(obs, actions)?)?)?.neg()?)?;
+        let n = log_d.len() / k;
+        let mut particles = vec![0.0; n * k];
+        let (mut cost, mut std) = (vec![0.0; n], vec![0.0; n]);
+        for i in 0..n {
+            let row: Vec<f64> = (0..k).map(|j| log_d[j * n + i]).collect();
+            let mean = row.iter().sum::<f64>() / k as f64;
+            cost[i] = mean;
+            std[i] = (row.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / k as f64).sqrt();
+            particles[i * k..(i + 1) * k].copy_from_slice(&row);
+        }
+        Ok(PredictiveCost {
+            cost,
+            particles,
+            std,
+            k,
+        })
+    }
+
+    /// Each particle's log-likelihood of the labels (agent pairs are the agent's, expert pairs
+    /// the expert's) plus the entropy bonus, `[K]`.
+    pub fn objective(&self, agent: &Pairs, expert: &Pairs) -> Result<(Tensor, DiscStats)> {
+        let la = self.logits(&self.inputs(agent.obs, agent.actions)?)?;
+        let le = self.logits(&self.inputs(expert.obs, expert.actions)?)?;
+        // log D on agent pairs, log(1 − D) on expert pairs: per pair, [K, B].
+        let ll_agent = softplus(&la)?.neg()?;
+        let ll_expert = softplus(&le.neg()?)?.neg()?;
+        let sum_over = |ll: &Tensor, pairs: &Pairs| -> Result<Tensor> {
+            match self.config.likelihood {
+                Likelihood::Surrogate => ll.sum(D::Minus1),
+                Likelihood::LogSumExp => logsumexp(&ll.matmul(&segment_matrix(
+                    pairs.segments,
+                    ll.dim(1)?,
+                    ll.dtype(),
+                )?)?),
+            }
+        };
+        let all = Tensor::cat(&[&la, &le], 1)?;
+        // Bernoulli entropy from logits: (1 − σ(l))·l + softplus(−l), with 1 − σ(l) = e^−softplus(l).
+        let entropy =
+            (softplus(&all)?.neg()?.exp()?.mul(&all)? + softplus(&all.neg()?)?)?.mean(D::Minus1)?;
+        let objective = ((sum_over(&ll_agent, agent)? + sum_over(&ll_expert, expert)?)?
+            + (entropy * self.config.entropy_bonus)?)?;
+
+        let (na, ne) = (la.dim(1)? as f64, le.dim(1)? as f64);
+        let bce = (ll_agent
+            .sum_all()?
+            .neg()?
+            .to_dtype(DType::F64)?
+            .to_scalar::<f64>()?
+            / na
+            + ll_expert
+                .sum_all()?
+                .neg()?
+                .to_dtype(DType::F64)?
+                .to_scalar::<f64>()?
+                / ne)
+            / (2.0 * self.k() as f64);
+        let mean_prob = |ll: &Tensor| -> Result<f64> { Ok(to_f64(&ll.exp()?.mean_all()?)?[0]) };
+        let stats = DiscStats {
+            loss: bce,
+            agent_accuracy: mean_prob(&ll_agent)?,
+            expert_accuracy: mean_prob(&ll_expert)?,
+            bandwidth: 0.0,
+        };
+        Ok((objective, stats))
+    }
+
+    /// ∇ log p(φ_k | data) for each particle: the likelihood's gradient plus the prior's.
+    pub fn grad_log_posterior(
+        &self,
+        agent: &Pairs,
+        expert: &Pairs,
+    ) -> Result<(Vec<Vec<f64>>, DiscStats)> {
+        let (objective, stats) = self.objective(agent, expert)?;
+        // The particles' objectives are independent, so one backward pass of their sum gives
+        // each particle its own gradient.
+        let mut grads = self
+            .nets
+            .particle_grads(&objective.sum_all()?.backward()?)?;
+        if let Some(sigma) = self.config.prior_std {
+            for (g, p) in grads.iter_mut().zip(self.nets.particles()?) {
+                g.iter_mut()
+                    .zip(p)
+                    .for_each(|(g, p)| *g -= p / (sigma * sigma));
+            }
+        }
+        Ok((grads, stats))
+    }
+
+    /// One SVGD step of the particles towards the posterior (Algorithm 1, lines 7–10).
+    pub fn svgd_step(&mut self, agent: &Pairs, expert: &Pairs) -> Result<DiscStats> {
+        let (grads, mut stats) = self.grad_log_posterior(agent, expert)?;
+        let mut particles = self.nets.particles()?;
+        stats.bandwidth = self.svgd.svgd_step(&mut particles, &grads);
+        self.nets.set_particles(&particles)?;
+        Ok(stats)
+    }
+}
+
+/// `[B, S]` with a 1 where pair b belongs to segment s: multiplying per-pair values by it sums
+/// them per trajectory.
+fn segment_matrix(segments: &[Vec<usize>], pairs: usize, dtype: DType) -> Result<Tensor> {
+    let mut m = vec![0.0; pairs * segments.len()];
+    for (s, seg) in segments.iter().enumerate() {
+        for &b in seg {
+            m[b * segments.len() + s] = 1.0;
+        }
+    }
+    matrix(&m, pairs, segments.len(), dtype)
+}

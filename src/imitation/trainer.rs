@@ -1,0 +1,507 @@
+//! The GAIL / BGAIL trainer: Algorithm 1 of the paper.
+//!
+//! Each iteration:
+//! 1. sample trajectories with the current policy (line 3);
+//! 2. update the policy by TRPO on the predictive cost (1/K) Σ_k log D_k (line 4, eq. 22);
+//! 3. move the discriminator particles towards their posterior by `updates` SVGD steps on the
+//!    gradient of eq. 19 or its surrogate eq. 17 (lines 6–11).
+//!
+//! K = 1 is GAIL: the kernel is constant and SVGD reduces to gradient ascent. Checkpoints hold
+//! everything the loop carries (networks, normalisers, optimiser states, generator positions
+//! and every env's state), so a resumed run ends bit-identical to an uninterrupted one.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use candle_core::DType;
+use rand::seq::index::sample;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::demos::Demonstrations;
+use super::discriminator::{DiscConfig, DiscStats, Discriminator, Likelihood, Pairs};
+use crate::checkpoint::{Checkpoint, CheckpointError};
+use crate::envs::{EnvSnapshot, Task};
+use crate::rl::expert::progress_bar;
+use crate::rl::{Agent, AgentConfig, Rollout, Sampler};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Algo {
+    /// Bayesian GAIL: K discriminator particles by SVGD, policy on the predictive cost.
+    Bgail,
+    /// "Tuned" GAIL: BGAIL's settings with K = 1.
+    Gail,
+    /// GAIL as first released: constant log-std, one discriminator step, expert pairs
+    /// sub-sampled every 20 steps, 50 000 pairs per iteration.
+    GailVanilla,
+    /// Behaviour cloning: maximum likelihood of the expert's actions.
+    Bc,
+}
+
+impl Algo {
+    pub fn name(self) -> &'static str {
+        match self {
+            Algo::Bgail => "bgail",
+            Algo::Gail => "gail",
+            Algo::GailVanilla => "gail-vanilla",
+            Algo::Bc => "bc",
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ImitationConfig {
+    pub algo: Algo,
+    pub agent: AgentConfig,
+    pub disc: DiscConfig,
+    /// Agent pairs per iteration.
+    pub batch: usize,
+    pub n_envs: usize,
+    pub iterations: usize,
+    /// Keep every n-th expert pair (vanilla GAIL uses 20).
+    pub expert_subsample: usize,
+    pub checkpoint_every: usize,
+}
+
+pub const METRICS_HEADER: &str = "iteration,env_steps,wall_s,mean_return,disc_loss,mean_kl,entropy,cost_disagreement,episodes,expert_accuracy,agent_accuracy";
+
+pub struct TrainOptions {
+    pub seed: u64,
+    pub out: PathBuf,
+    pub resume: bool,
+    pub workers: usize,
+    pub progress: bool,
+    /// Stop after this iteration even if the run is longer (for tests of resuming).
+    pub stop_after: Option<usize>,
+}
+
+/// Expert pairs as the discriminator sees them, with their trajectories.
+struct ExpertData {
+    obs: Vec<f64>,
+    actions: Vec<f64>,
+    trajectories: Vec<Vec<usize>>,
+}
+
+impl ExpertData {
+    fn new(demos: &Demonstrations, subsample: usize) -> Self {
+        let (mut obs, mut actions, mut trajectories) = (Vec::new(), Vec::new(), Vec::new());
+        for range in demos.trajectories() {
+            let mut traj = Vec::new();
+            for i in range.step_by(subsample.max(1)) {
+                traj.push(obs.len() / demos.obs_dim);
+                obs.extend_from_slice(&demos.obs[i * demos.obs_dim..(i + 1) * demos.obs_dim]);
+                actions
+                    .extend_from_slice(&demos.actions[i * demos.act_dim..(i + 1) * demos.act_dim]);
+            }
+            trajectories.push(traj);
+        }
+        Self {
+            obs,
+            actions,
+            trajectories,
+        }
+    }
+
+    /// About `n` expert pairs for one discriminator step: uniformly drawn pairs for the
+    /// surrogate likelihood, or whole trajectories (drawn without replacement until `n` pairs
+    /// are reached) for eq. 19, which needs trajectory sums. Returns (obs, actions, segments).
+    fn draw(
+        &self,
+        n: usize,
+        likelihood: Likelihood,
+        obs_dim: usize,
+        act_dim: usize,
+        rng: &mut impl Rng,
+    ) -> (Vec<f64>, Vec<f64>, Vec<Vec<usize>>) {
+        let picked: Vec<Vec<usize>> = match likelihood {
+            Likelihood::Surrogate => {
+                let all: Vec<usize> = self.trajectories.iter().flatten().copied().collect();
+                vec![
+                    sample(rng, all.len(), n.min(all.len()))
+                        .into_iter()
+                        .map(|i| all[i])
+                        .collect(),
+                ]
+            }
+            Likelihood::LogSumExp => {
+                let order = sample(rng, self.trajectories.len(), self.trajectories.len());
+                let mut chosen = Vec::new();
+                let mut total = 0;
+                for t in order {
+                    if total >= n {
+                        break;
+                    }
+                    total += self.trajectories[t].len();
+                    chosen.push(self.trajectories[t].clone());
+                }
+                chosen
+            }
+        };
+        let (mut obs, mut actions, mut segments) = (Vec::new(), Vec::new(), Vec::new());
+        for traj in picked {
+            let start = obs.len() / obs_dim;
+            segments.push((start..start + traj.len()).collect());
+            for i in traj {
+                obs.extend_from_slice(&self.obs[i * obs_dim..(i + 1) * obs_dim]);
+                actions.extend_from_slice(&self.actions[i * act_dim..(i + 1) * act_dim]);
+            }
+        }
+        (obs, actions, segments)
+    }
+}
+
+/// What one iteration measured.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct IterationStats {
+    pub mean_return: f64,
+    pub episodes: usize,
+    pub disc: DiscStats,
+    pub kl: f64,
+    pub entropy: f64,
+    pub cost_disagreement: f64,
+}
+
+/// The state of a training run between iterations.
+pub struct Trainer {
+    pub task: &'static dyn Task,
+    pub config: ImitationConfig,
+    pub agent: Agent,
+    pub disc: Discriminator,
+    sampler: Sampler,
+    rng: ChaCha8Rng,
+    expert: ExpertData,
+    pub iteration: usize,
+    pub env_steps: usize,
+    pub wall_s: f64,
+    seed: u64,
+}
+
+impl Trainer {
+    pub fn new(
+        task: &'static dyn Task,
+        demos: &Demonstrations,
+        config: ImitationConfig,
+        seed: u64,
+        workers: usize,
+    ) -> Result<Self> {
+        let spec = task.spec();
+        if demos.env != spec.id {
+            bail!(
+                "the demonstrations are of {}, but training is on {}; pass --demos for {}",
+                demos.env,
+                spec.id,
+                spec.id
+            );
+        }
+        if demos.is_empty() {
+            bail!("the demonstrations hold no pairs");
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let agent = Agent::new(
+            spec.obs_dim,
+            spec.act_dim,
+            config.agent.clone(),
+            DType::F32,
+            &mut rng,
+        )?;
+        let disc = Discriminator::new(
+            spec.obs_dim,
+            spec.act_dim,
+            config.disc.clone(),
+            DType::F32,
+            &mut rng,
+        )?;
+        let sampler = Sampler::new(task, config.n_envs, workers, seed)?;
+        let expert = ExpertData::new(demos, config.expert_subsample);
+        Ok(Self {
+            task,
+            config,
+            agent,
+            disc,
+            sampler,
+            rng,
+            expert,
+            iteration: 0,
+            env_steps: 0,
+            wall_s: 0.0,
+            seed,
+        })
+    }
+
+    /// One iteration of Algorithm 1.
+    pub fn iterate(&mut self) -> Result<IterationStats> {
+        let spec = self.task.spec();
+        let rollout: Rollout = self.sampler.collect(
+            &self.agent.policy_weights()?,
+            &self.agent.obs_norm,
+            self.config.batch,
+        )?;
+
+        // Line 4: the policy step on the predictive cost of the current particles.
+        let cost = self.disc.predictive_cost(&rollout.obs, &rollout.actions)?;
+        let update = self.agent.update(&rollout, &cost.reward(), &mut self.rng)?;
+
+        // Lines 6–11: SVGD steps of the particles on this iteration's agent pairs.
+        let n = rollout.len();
+        let segments = rollout.segments();
+        let agent_pairs = Pairs {
+            obs: &rollout.obs,
+            actions: &rollout.actions,
+            segments: &segments,
+        };
+        let mut disc = DiscStats::default();
+        for step in 0..self.config.disc.updates {
+            let (eo, ea, es) = self.expert.draw(
+                n,
+                self.config.disc.likelihood,
+                spec.obs_dim,
+                spec.act_dim,
+                &mut self.rng,
+            );
+            if step == 0 {
+                self.disc.update_norm(&rollout.obs, &rollout.actions);
+                self.disc.update_norm(&eo, &ea);
+            }
+            disc = self.disc.svgd_step(
+                &agent_pairs,
+                &Pairs {
+                    obs: &eo,
+                    actions: &ea,
+                    segments: &es,
+                },
+            )?;
+        }
+
+        self.iteration += 1;
+        self.env_steps += n;
+        Ok(IterationStats {
+            mean_return: rollout.mean_episode_return().unwrap_or(f64::NAN),
+            episodes: rollout.episodes.len(),
+            disc,
+            kl: update.trpo.kl,
+            entropy: update.trpo.entropy,
+            cost_disagreement: cost.mean_std(),
+        })
+    }
+
+    /// Everything needed to continue exactly where this run stands.
+    pub fn checkpoint(&self) -> Result<Checkpoint> {
+        let mut ckpt = Checkpoint::new(self.task.spec().id, self.config.algo.name());
+        self.agent.write_to(&mut ckpt)?;
+        for (name, shape, data) in self.disc.nets.named_particle_tensors()? {
+            ckpt.insert(format!("disc.{name}"), shape, data);
+        }
+        ckpt.insert_vec("disc_norm.mean", self.disc.norm.mean.clone());
+        ckpt.insert_vec("disc_norm.var", self.disc.norm.var.clone());
+        ckpt.insert_vec("disc_norm.count", vec![self.disc.norm.count]);
+        for (k, adam) in self.disc.svgd.adams.iter().enumerate() {
+            ckpt.insert_vec(format!("disc_adam.{k}.m"), adam.m.clone());
+            ckpt.insert_vec(format!("disc_adam.{k}.v"), adam.v.clone());
+            ckpt.insert_vec(format!("disc_adam.{k}.t"), vec![adam.t as f64]);
+        }
+        for (i, (snap, ret, len)) in self.sampler.vec_env.snapshots().iter().enumerate() {
+            ckpt.insert_vec(
+                format!("sampler.env{i}.mujoco_state"),
+                snap.mujoco_state.clone(),
+            );
+            ckpt.insert_vec(format!("sampler.env{i}.obs"), snap.obs.clone());
+            ckpt.insert_vec(
+                format!("sampler.env{i}.carry"),
+                vec![
+                    snap.position[0],
+                    snap.position[1],
+                    snap.elapsed as f64,
+                    *ret,
+                    *len as f64,
+                ],
+            );
+            ckpt.set_meta(
+                &format!("sampler.env{i}.rng"),
+                format!("{}:{}", hex(&snap.rng_seed), snap.rng_word_pos),
+            );
+        }
+        ckpt.set_meta("config", serde_json::to_string(&self.config)?);
+        ckpt.set_meta("particles", self.config.disc.particles);
+        ckpt.set_meta("iteration", self.iteration);
+        ckpt.set_meta("env_steps", self.env_steps);
+        ckpt.set_meta("seed", self.seed);
+        ckpt.set_meta("wall_s", self.wall_s);
+        ckpt.set_meta("rng_word_pos", self.rng.get_word_pos());
+        ckpt.set_meta("sampler_rng_word_pos", self.sampler.rng().get_word_pos());
+        Ok(ckpt)
+    }
+
+    /// Continues a run from its checkpoint; the demonstrations must be the ones it used.
+    pub fn resume(
+        ckpt: &Checkpoint,
+        path: &str,
+        demos: &Demonstrations,
+        workers: usize,
+    ) -> Result<Self> {
+        let mismatch = |reason: String| CheckpointError::Mismatch {
+            path: path.into(),
+            reason,
+        };
+        let meta = |k: &str| {
+            ckpt.meta(k)
+                .ok_or_else(|| mismatch(format!("no {k} in its metadata")))
+        };
+        let config: ImitationConfig =
+            serde_json::from_str(meta("config")?).map_err(|e| mismatch(format!("config: {e}")))?;
+        let task = crate::envs::task_by_name(meta("env")?)?;
+        let seed: u64 = meta("seed")?.parse()?;
+        let mut t = Self::new(task, demos, config, seed, workers)?;
+        let spec = task.spec();
+        t.agent = Agent::read_from(ckpt, spec.obs_dim, spec.act_dim, DType::F32, path)?;
+
+        let particles: Vec<Vec<f64>> = (0..t.disc.k())
+            .map(|k| -> Result<Vec<f64>> {
+                let mut flat = Vec::new();
+                for (i, w) in t.disc.nets.sizes().windows(2).enumerate() {
+                    flat.extend_from_slice(ckpt.tensor(
+                        &format!("disc.{k}.l{i}.weight"),
+                        w[0] * w[1],
+                        path,
+                    )?);
+                    flat.extend_from_slice(ckpt.tensor(
+                        &format!("disc.{k}.l{i}.bias"),
+                        w[1],
+                        path,
+                    )?);
+                }
+                Ok(flat)
+            })
+            .collect::<Result<_>>()?;
+        t.disc.nets.set_particles(&particles)?;
+        let d = t.disc.norm.dim();
+        t.disc.norm.mean = ckpt.tensor("disc_norm.mean", d, path)?.to_vec();
+        t.disc.norm.var = ckpt.tensor("disc_norm.var", d, path)?.to_vec();
+        t.disc.norm.count = ckpt.tensor("disc_norm.count", 1, path)?[0];
+        let plen = t.disc.nets.particle_len();
+        for (k, adam) in t.disc.svgd.adams.iter_mut().enumerate() {
+            adam.m = ckpt
+                .tensor(&format!("disc_adam.{k}.m"), plen, path)?
+                .to_vec();
+            adam.v = ckpt
+                .tensor(&format!("disc_adam.{k}.v"), plen, path)?
+                .to_vec();
+            adam.t = ckpt.tensor(&format!("disc_adam.{k}.t"), 1, path)?[0] as u64;
+        }
+
+        let mut snapshots = Vec::new();
+        for i in 0..t.config.n_envs {
+            let state = ckpt
+                .tensors
+                .get(&format!("sampler.env{i}.mujoco_state"))
+                .ok_or_else(|| mismatch(format!("no state of env {i}")))?;
+            let carry = ckpt.tensor(&format!("sampler.env{i}.carry"), 5, path)?;
+            let (seed_hex, word_pos) = meta(&format!("sampler.env{i}.rng"))?
+                .split_once(':')
+                .ok_or_else(|| mismatch(format!("bad rng of env {i}")))?;
+            let snap = EnvSnapshot {
+                mujoco_state: state.data.clone(),
+                obs: ckpt
+                    .tensor(&format!("sampler.env{i}.obs"), spec.obs_dim, path)?
+                    .to_vec(),
+                position: [carry[0], carry[1]],
+                elapsed: carry[2] as usize,
+                rng_seed: unhex(seed_hex)
+                    .ok_or_else(|| mismatch(format!("bad rng seed of env {i}")))?,
+                rng_word_pos: word_pos.parse()?,
+            };
+            snapshots.push((snap, carry[3], carry[4] as usize));
+        }
+        t.sampler.vec_env.restore(&snapshots)?;
+        t.rng.set_word_pos(meta("rng_word_pos")?.parse()?);
+        let mut sampler_rng = t.sampler.rng().clone();
+        sampler_rng.set_word_pos(meta("sampler_rng_word_pos")?.parse()?);
+        t.sampler.set_rng(sampler_rng);
+        t.iteration = meta("iteration")?.parse()?;
+        t.env_steps = meta("env_steps")?.parse()?;
+        t.wall_s = meta("wall_s")?.parse()?;
+        Ok(t)
+    }
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+fn unhex(s: &str) -> Option<[u8; 32]> {
+    let mut out = [0u8; 32];
+    if s.len() != 64 {
+        return None;
+    }
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = u8::from_str_radix(&s[2 * i..2 * i + 2], 16).ok()?;
+    }
+    Some(out)
+}
+
+/// Runs (or resumes) a training into `opts.out`: `metrics.csv`, `ckpt-<iter>.safetensors` and
+/// `last.safetensors`.
+pub fn train(
+    task: &'static dyn Task,
+    demos: &Demonstrations,
+    config: ImitationConfig,
+    opts: &TrainOptions,
+) -> Result<PathBuf> {
+    std::fs::create_dir_all(&opts.out)
+        .with_context(|| format!("creating {}", opts.out.display()))?;
+    let last = opts.out.join("last.safetensors");
+    let metrics_path = opts.out.join("metrics.csv");
+    let mut trainer = if opts.resume && last.exists() {
+        let ckpt = Checkpoint::load(&last)?;
+        let t = Trainer::resume(&ckpt, &last.display().to_string(), demos, opts.workers)?;
+        crate::rl::expert::truncate_metrics(&metrics_path, t.iteration, METRICS_HEADER)?;
+        t
+    } else {
+        std::fs::write(&metrics_path, format!("{METRICS_HEADER}\n"))?;
+        Trainer::new(task, demos, config, opts.seed, opts.workers)?
+    };
+    let total = trainer.config.iterations;
+    let end = opts.stop_after.map_or(total, |s| s.min(total));
+    let mut metrics = std::fs::OpenOptions::new()
+        .append(true)
+        .open(&metrics_path)?;
+    let bar = progress_bar(opts.progress, total as u64, trainer.iteration as u64);
+    let wall_before = trainer.wall_s;
+    let start = Instant::now();
+    while trainer.iteration < end {
+        let s = trainer.iterate()?;
+        trainer.wall_s = wall_before + start.elapsed().as_secs_f64();
+        writeln!(
+            metrics,
+            "{},{},{:.3},{:.3},{:.5},{:.6},{:.4},{:.5},{},{:.4},{:.4}",
+            trainer.iteration,
+            trainer.env_steps,
+            trainer.wall_s,
+            s.mean_return,
+            s.disc.loss,
+            s.kl,
+            s.entropy,
+            s.cost_disagreement,
+            s.episodes,
+            s.disc.expert_accuracy,
+            s.disc.agent_accuracy
+        )?;
+        bar.set_message(format!("return {:.1}", s.mean_return));
+        bar.inc(1);
+        if trainer.iteration % trainer.config.checkpoint_every == 0 || trainer.iteration == end {
+            metrics.flush()?;
+            let ckpt = trainer.checkpoint()?;
+            ckpt.save(
+                &opts
+                    .out
+                    .join(format!("ckpt-{}.safetensors", trainer.iteration)),
+            )?;
+            ckpt.save(&last)?;
+        }
+    }
+    bar.finish_and_clear();
+    Ok(last)
+}
