@@ -4,8 +4,7 @@
 use std::path::PathBuf;
 
 fn main() {
-    let manifest =
-        PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR"));
+    let manifest = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR"));
     let lib_dir = manifest.join("vendor/mujoco/lib");
     if !lib_dir.join("libmujoco.so").exists() {
         panic!(

@@ -20,17 +20,9 @@ pub const FORMAT_VERSION: u32 = 1;
 #[derive(Debug, Error)]
 pub enum CheckpointError {
     #[error("cannot read checkpoint {path}: {source}")]
-    Read {
-        path: String,
-        source: std::io::Error,
-    },
-    #[error(
-        "cannot write checkpoint {path}: {source} (nothing was replaced; free some space or pick another --out)"
-    )]
-    Write {
-        path: String,
-        source: std::io::Error,
-    },
+    Read { path: String, source: std::io::Error },
+    #[error("cannot write checkpoint {path}: {source} (nothing was replaced; free some space or pick another --out)")]
+    Write { path: String, source: std::io::Error },
     #[error("{path} is not a valid safetensors file ({reason}); it may be truncated or corrupt")]
     Corrupt { path: String, reason: String },
     #[error("{path} is not a zoo checkpoint: {reason}")]
@@ -59,10 +51,7 @@ impl Checkpoint {
         metadata.insert("format_version".into(), FORMAT_VERSION.to_string());
         metadata.insert("env".into(), env.into());
         metadata.insert("algo".into(), algo.into());
-        Self {
-            metadata,
-            tensors: BTreeMap::new(),
-        }
+        Self { metadata, tensors: BTreeMap::new() }
     }
 
     pub fn set_meta(&mut self, key: &str, value: impl ToString) {
@@ -75,8 +64,7 @@ impl Checkpoint {
 
     pub fn insert(&mut self, name: impl Into<String>, shape: Vec<usize>, data: Vec<f64>) {
         debug_assert_eq!(shape.iter().product::<usize>(), data.len());
-        self.tensors
-            .insert(name.into(), StoredTensor { shape, data });
+        self.tensors.insert(name.into(), StoredTensor { shape, data });
     }
 
     pub fn insert_vec(&mut self, name: impl Into<String>, data: Vec<f64>) {
@@ -89,19 +77,11 @@ impl Checkpoint {
         let bytes: Vec<(String, Vec<u8>, Vec<usize>)> = self
             .tensors
             .iter()
-            .map(|(name, t)| {
-                (
-                    name.clone(),
-                    t.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
-                    t.shape.clone(),
-                )
-            })
+            .map(|(name, t)| (name.clone(), t.data.iter().flat_map(|v| v.to_le_bytes()).collect(), t.shape.clone()))
             .collect();
         let views = bytes
             .iter()
-            .map(|(name, b, shape)| {
-                Ok((name.clone(), TensorView::new(Dtype::F64, shape.clone(), b)?))
-            })
+            .map(|(name, b, shape)| Ok((name.clone(), TensorView::new(Dtype::F64, shape.clone(), b)?)))
             .collect::<Result<Vec<_>, safetensors::SafeTensorError>>()?;
         let metadata: HashMap<String, String> = self.metadata.clone().into_iter().collect();
         safetensors::serialize(views, &Some(metadata))
@@ -114,29 +94,17 @@ impl Checkpoint {
     /// Parses a file of this container whose `format` metadata is `format` (checkpoints and
     /// demonstrations share the container).
     pub fn from_bytes_as(bytes: &[u8], path: &str, format: &str) -> Result<Self, CheckpointError> {
-        let corrupt = |reason: String| CheckpointError::Corrupt {
-            path: path.into(),
-            reason,
-        };
-        let (_, header) = safetensors::SafeTensors::read_metadata(bytes)
-            .map_err(|e| corrupt(format!("{e:?}")))?;
-        let st =
-            safetensors::SafeTensors::deserialize(bytes).map_err(|e| corrupt(format!("{e:?}")))?;
-        let metadata: BTreeMap<String, String> = header
-            .metadata()
-            .clone()
-            .unwrap_or_default()
-            .into_iter()
-            .collect();
+        let corrupt = |reason: String| CheckpointError::Corrupt { path: path.into(), reason };
+        let (_, header) = safetensors::SafeTensors::read_metadata(bytes).map_err(|e| corrupt(format!("{e:?}")))?;
+        let st = safetensors::SafeTensors::deserialize(bytes).map_err(|e| corrupt(format!("{e:?}")))?;
+        let metadata: BTreeMap<String, String> = header.metadata().clone().unwrap_or_default().into_iter().collect();
         if metadata.get("format").map(String::as_str) != Some(format) {
             return Err(CheckpointError::NotZoo {
                 path: path.into(),
                 reason: format!("its metadata has no format={format}"),
             });
         }
-        let version = metadata
-            .get("format_version")
-            .and_then(|v| v.parse::<u32>().ok());
+        let version = metadata.get("format_version").and_then(|v| v.parse::<u32>().ok());
         if version != Some(FORMAT_VERSION) {
             return Err(CheckpointError::NotZoo {
                 path: path.into(),
@@ -148,29 +116,15 @@ impl Checkpoint {
         let mut tensors = BTreeMap::new();
         for (name, view) in st.tensors() {
             let data: Vec<f64> = match view.dtype() {
-                Dtype::F64 => view
-                    .data()
-                    .chunks_exact(8)
-                    .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
-                    .collect(),
-                Dtype::F32 => view
-                    .data()
-                    .chunks_exact(4)
-                    .map(|c| f32::from_le_bytes(c.try_into().unwrap()) as f64)
-                    .collect(),
+                Dtype::F64 => view.data().chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect(),
+                Dtype::F32 => {
+                    view.data().chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap()) as f64).collect()
+                }
                 other => {
-                    return Err(corrupt(format!(
-                        "tensor {name} has dtype {other:?}; zoo stores f64 or f32"
-                    )));
+                    return Err(corrupt(format!("tensor {name} has dtype {other:?}; zoo stores f64 or f32")));
                 }
             };
-            tensors.insert(
-                name,
-                StoredTensor {
-                    shape: view.shape().to_vec(),
-                    data,
-                },
-            );
+            tensors.insert(name, StoredTensor { shape: view.shape().to_vec(), data });
         }
         Ok(Self { metadata, tensors })
     }
@@ -178,22 +132,11 @@ impl Checkpoint {
     /// Writes atomically: a temporary file in the same folder, fsync, rename, fsync the folder.
     pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
         let shown = path.display().to_string();
-        let write_err = |source: std::io::Error| CheckpointError::Write {
-            path: shown.clone(),
-            source,
-        };
-        let bytes = self
-            .to_bytes()
-            .map_err(|e| write_err(std::io::Error::other(format!("{e:?}"))))?;
-        let dir = path
-            .parent()
-            .filter(|p| !p.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
+        let write_err = |source: std::io::Error| CheckpointError::Write { path: shown.clone(), source };
+        let bytes = self.to_bytes().map_err(|e| write_err(std::io::Error::other(format!("{e:?}"))))?;
+        let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
         std::fs::create_dir_all(dir).map_err(write_err)?;
-        let file_name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
+        let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         let tmp: PathBuf = dir.join(format!(".{file_name}.tmp-{}", std::process::id()));
         let result = (|| {
             let mut f = File::create(&tmp)?;
@@ -214,29 +157,20 @@ impl Checkpoint {
 
     pub fn load_as(path: &Path, format: &str) -> Result<Self, CheckpointError> {
         let shown = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read {
-            path: shown.clone(),
-            source,
-        })?;
+        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read { path: shown.clone(), source })?;
         Self::from_bytes_as(&bytes, &shown, format)
     }
 
     /// The tensor `name`, checked to have `len` elements.
     pub fn tensor(&self, name: &str, len: usize, path: &str) -> Result<&[f64], CheckpointError> {
-        let t = self
-            .tensors
-            .get(name)
-            .ok_or_else(|| CheckpointError::Mismatch {
-                path: path.into(),
-                reason: format!("tensor {name} is missing"),
-            })?;
+        let t = self.tensors.get(name).ok_or_else(|| CheckpointError::Mismatch {
+            path: path.into(),
+            reason: format!("tensor {name} is missing"),
+        })?;
         if t.data.len() != len {
             return Err(CheckpointError::Mismatch {
                 path: path.into(),
-                reason: format!(
-                    "tensor {name} has {} elements, expected {len}",
-                    t.data.len()
-                ),
+                reason: format!("tensor {name} has {} elements, expected {len}", t.data.len()),
             });
         }
         if let Some(i) = t.data.iter().position(|v| !v.is_finite()) {

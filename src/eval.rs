@@ -87,11 +87,7 @@ pub fn run_episode(
     let (mut ret, mut len) = (0.0, 0);
     loop {
         let action = actor.act(env.obs(), stochastic.then_some(&mut rng))?;
-        let clipped: Vec<f64> = action
-            .iter()
-            .zip(low.iter().zip(&high))
-            .map(|(a, (l, h))| a.clamp(*l, *h))
-            .collect();
+        let clipped: Vec<f64> = action.iter().zip(low.iter().zip(&high)).map(|(a, (l, h))| a.clamp(*l, *h)).collect();
         let step = env.step(&clipped).map_err(|e: EnvError| e.to_string())?;
         ret += step.reward;
         len += 1;
@@ -121,12 +117,7 @@ pub fn evaluate(
                     let mut env = MujocoEnv::with_model(task, model).map_err(|e| e.to_string())?;
                     (w..episodes)
                         .step_by(workers)
-                        .map(|j| {
-                            Ok((
-                                j,
-                                run_episode(&mut env, actor, seed + j as u64, stochastic)?,
-                            ))
-                        })
+                        .map(|j| Ok((j, run_episode(&mut env, actor, seed + j as u64, stochastic)?)))
                         .collect::<Result<Vec<_>, String>>()
                 })
             })
@@ -139,45 +130,23 @@ pub fn evaluate(
             }
         }
         if results.is_empty() {
-            results = by_episode
-                .into_iter()
-                .map(|r| Ok(r.expect("every episode ran")))
-                .collect();
+            results = by_episode.into_iter().map(|r| Ok(r.expect("every episode ran"))).collect();
         }
     });
-    let (returns, lengths) = results
-        .into_iter()
-        .collect::<Result<Vec<_>, String>>()?
-        .into_iter()
-        .unzip();
+    let (returns, lengths) = results.into_iter().collect::<Result<Vec<_>, String>>()?.into_iter().unzip();
     Ok(EvalResult::from_episodes(task.spec().id, returns, lengths))
 }
 
 /// The task and policy of a checkpoint (an expert's or an imitator's).
 pub fn load_policy(
     path: &std::path::Path,
-) -> anyhow::Result<(
-    &'static dyn Task,
-    PolicyActor,
-    crate::checkpoint::Checkpoint,
-)> {
+) -> anyhow::Result<(&'static dyn Task, PolicyActor, crate::checkpoint::Checkpoint)> {
     let ckpt = crate::checkpoint::Checkpoint::load(path)?;
     let shown = path.display().to_string();
-    let env = ckpt
-        .meta("env")
-        .ok_or_else(|| anyhow::anyhow!("{shown}: no env in its metadata"))?;
+    let env = ckpt.meta("env").ok_or_else(|| anyhow::anyhow!("{shown}: no env in its metadata"))?;
     let task = crate::envs::task_by_name(env)?;
     let spec = task.spec();
-    let agent = crate::rl::Agent::read_from(
-        &ckpt,
-        spec.obs_dim,
-        spec.act_dim,
-        candle_core::DType::F64,
-        &shown,
-    )?;
-    let actor = PolicyActor {
-        policy: agent.policy_weights()?,
-        norm: agent.obs_norm,
-    };
+    let agent = crate::rl::Agent::read_from(&ckpt, spec.obs_dim, spec.act_dim, candle_core::DType::F64, &shown)?;
+    let actor = PolicyActor { policy: agent.policy_weights()?, norm: agent.obs_norm };
     Ok((task, actor, ckpt))
 }

@@ -12,11 +12,7 @@ use zoo::imitation::discriminator::Likelihood;
 use zoo::imitation::trainer::{Algo, TrainOptions};
 
 #[derive(Parser)]
-#[command(
-    name = "zoo",
-    version,
-    about = "GAIL and Bayesian GAIL on MuJoCo tasks with Gymnasium v5 semantics"
-)]
+#[command(name = "zoo", version, about = "GAIL and Bayesian GAIL on MuJoCo tasks with Gymnasium v5 semantics")]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -154,6 +150,25 @@ enum BenchCommand {
     /// TRPO update times at batch 1000 and 5000, and a whole 1000-step iteration against its
     /// bare physics time.
     Trpo(BenchTrpoArgs),
+    /// One whole GAIL/BGAIL iteration against the bare physics time of its steps.
+    Iteration(BenchIterationArgs),
+}
+
+#[derive(Args)]
+struct BenchIterationArgs {
+    #[arg(long, default_value = "hopper")]
+    env: String,
+    #[arg(long, value_enum, default_value_t = Algo::Bgail)]
+    algo: Algo,
+    #[arg(long, default_value_t = 2)]
+    workers: usize,
+    #[arg(long, default_value_t = 5)]
+    repeats: usize,
+    /// Demonstrations (default: the shipped ones).
+    #[arg(long)]
+    demos: Option<PathBuf>,
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -222,10 +237,7 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> Result<ExitCode> {
     match cli.command {
         Command::Env(EnvCommand::List) => {
-            println!(
-                "{:<16} {:>8} {:>8} {:>8} {:>6}",
-                "env", "obs_dim", "act_dim", "dt", "skip"
-            );
+            println!("{:<16} {:>8} {:>8} {:>8} {:>6}", "env", "obs_dim", "act_dim", "dt", "skip");
             for id in envs::ENV_IDS {
                 let env = envs::make(id)?;
                 let spec = envs::Env::spec(&env);
@@ -245,27 +257,20 @@ fn run(cli: Cli) -> Result<ExitCode> {
             for line in report.lines(tol) {
                 println!("{line}");
             }
-            Ok(if report.passed(tol) {
-                ExitCode::SUCCESS
-            } else {
-                ExitCode::FAILURE
-            })
+            Ok(if report.passed(tol) { ExitCode::SUCCESS } else { ExitCode::FAILURE })
         }
         Command::Train(args) => {
             let task = envs::task_by_name(&args.env)?;
             let spec = task.spec();
             let demos_path = args.demos.unwrap_or_else(|| shipped_demos(spec.name));
-            let mut demos = Demonstrations::load(&demos_path).context(
-                "loading demonstrations (record some with `zoo demos`, or pass --demos)",
-            )?;
+            let mut demos = Demonstrations::load(&demos_path)
+                .context("loading demonstrations (record some with `zoo demos`, or pass --demos)")?;
             if let Some(n) = args.trajectories {
                 demos = demos.first_trajectories(n)?;
             }
             let preset = zoo::preset::preset(spec.id);
             if args.algo == Algo::Bc {
-                let out = args
-                    .out
-                    .unwrap_or_else(|| run_dir(spec.name, "bc", args.seed));
+                let out = args.out.unwrap_or_else(|| run_dir(spec.name, "bc", args.seed));
                 let last = zoo::imitation::bc::train_bc(task, &demos, &preset, args.seed, &out)?;
                 println!("behaviour-cloning checkpoint: {}", last.display());
                 return Ok(ExitCode::SUCCESS);
@@ -285,9 +290,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             if let Some(l) = args.likelihood {
                 config.disc.likelihood = l;
             }
-            let out = args
-                .out
-                .unwrap_or_else(|| run_dir(spec.name, args.algo.name(), args.seed));
+            let out = args.out.unwrap_or_else(|| run_dir(spec.name, args.algo.name(), args.seed));
             let opts = TrainOptions {
                 seed: args.seed,
                 out,
@@ -304,11 +307,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let task = envs::task_by_name(&args.env)?;
             let preset = zoo::preset::preset(task.spec().id);
             let out = args.out.unwrap_or_else(|| {
-                PathBuf::from(format!(
-                    "checkpoints/runs/{}-expert-s{}",
-                    task.spec().name,
-                    args.seed
-                ))
+                PathBuf::from(format!("checkpoints/runs/{}-expert-s{}", task.spec().name, args.seed))
             });
             let opts = zoo::rl::expert::ExpertOptions {
                 seed: args.seed,
@@ -324,15 +323,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
         }
         Command::Eval(args) => {
             let (task, actor, _) = zoo::eval::load_policy(&args.checkpoint)?;
-            let r = zoo::eval::evaluate(
-                task,
-                &actor,
-                args.episodes,
-                args.seed,
-                args.stochastic,
-                args.workers,
-            )
-            .map_err(anyhow::Error::msg)?;
+            let r = zoo::eval::evaluate(task, &actor, args.episodes, args.seed, args.stochastic, args.workers)
+                .map_err(anyhow::Error::msg)?;
             println!(
                 "{}: {} episodes, return {:.2} ± {:.2} (min {:.2}, max {:.2}), mean length {:.1}",
                 r.env, r.episodes, r.mean, r.std, r.min, r.max, r.mean_length
@@ -344,17 +336,10 @@ fn run(cli: Cli) -> Result<ExitCode> {
         }
         Command::Demos(args) => {
             let (task, actor, _) = zoo::eval::load_policy(&args.checkpoint)?;
-            let demos =
-                Demonstrations::record(task, &actor, args.episodes, args.seed, args.stochastic)?;
+            let demos = Demonstrations::record(task, &actor, args.episodes, args.seed, args.stochastic)?;
             demos.save(&args.out, &args.checkpoint.display().to_string(), args.seed)?;
             let (mean, n) = (demos.mean_return(), demos.episode_returns.len() as f64);
-            let std = (demos
-                .episode_returns
-                .iter()
-                .map(|r| (r - mean).powi(2))
-                .sum::<f64>()
-                / n)
-                .sqrt();
+            let std = (demos.episode_returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n).sqrt();
             println!(
                 "{}: {} trajectories, {} pairs, return {mean:.2} ± {std:.2} -> {}",
                 demos.env,
@@ -364,31 +349,34 @@ fn run(cli: Cli) -> Result<ExitCode> {
             );
             Ok(ExitCode::SUCCESS)
         }
+        Command::Bench(BenchCommand::Iteration(args)) => {
+            let task = envs::task_by_name(&args.env)?;
+            let demos = Demonstrations::load(&args.demos.unwrap_or_else(|| shipped_demos(task.spec().name)))?;
+            let b = zoo::bench::iteration::bench_iteration(task, &demos, args.algo, args.workers, args.repeats.max(1))?;
+            println!("{} {} (K = {}), median of {} iterations:", b.env, b.algo, b.particles, args.repeats.max(1));
+            println!(
+                "  whole iteration   {:>8.1} ms  ({:.2}x the bare physics time {:.1} ms)",
+                1e3 * b.iteration_s,
+                b.ratio_to_physics,
+                1e3 * b.physics_s
+            );
+            println!("  rollout           {:>8.1} ms", 1e3 * b.rollout_s);
+            println!("  predictive cost   {:>8.1} ms", 1e3 * b.cost_s);
+            println!("  policy update     {:>8.1} ms", 1e3 * b.policy_s);
+            println!("  SVGD steps        {:>8.1} ms", 1e3 * b.discriminator_s);
+            if args.json {
+                println!("{}", serde_json::to_string(&b)?);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Bench(BenchCommand::Trpo(args)) => {
             let task = envs::task_by_name(&args.env)?;
-            let b = zoo::bench::trpo::bench_trpo(
-                task,
-                args.vec_envs,
-                args.workers,
-                args.repeats.max(1),
-            )?;
+            let b = zoo::bench::trpo::bench_trpo(task, args.vec_envs, args.workers, args.repeats.max(1))?;
             println!("{} (median of {} runs):", b.env, args.repeats.max(1));
-            println!(
-                "  TRPO step, batch 1000      {:>8.1} ms",
-                1e3 * b.trpo_step_1000_s
-            );
-            println!(
-                "  TRPO step, batch 5000      {:>8.1} ms",
-                1e3 * b.trpo_step_5000_s
-            );
-            println!(
-                "  whole update, batch 1000   {:>8.1} ms",
-                1e3 * b.update_1000_s
-            );
-            println!(
-                "  whole update, batch 5000   {:>8.1} ms",
-                1e3 * b.update_5000_s
-            );
+            println!("  TRPO step, batch 1000      {:>8.1} ms", 1e3 * b.trpo_step_1000_s);
+            println!("  TRPO step, batch 5000      {:>8.1} ms", 1e3 * b.trpo_step_5000_s);
+            println!("  whole update, batch 1000   {:>8.1} ms", 1e3 * b.update_1000_s);
+            println!("  whole update, batch 5000   {:>8.1} ms", 1e3 * b.update_5000_s);
             println!(
                 "  1000-step iteration        {:>8.1} ms  (rollout {:.1} ms; bare physics {:.1} ms; {:.2}x physics)",
                 1e3 * b.iteration_s,
@@ -406,14 +394,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let b = zoo::bench::env::bench_env(task, args.steps, args.vec_envs, args.workers)
                 .with_context(|| format!("benchmarking {}", task.spec().id))?;
             println!("{} over {} env steps each:", b.env, b.steps);
-            println!(
-                "  bare mj_step loop    {:>10.0} steps/s",
-                b.bare_steps_per_s
-            );
-            println!(
-                "  one env              {:>10.0} steps/s  ({:.3}x bare)",
-                b.env_steps_per_s, b.ratio_env_to_bare
-            );
+            println!("  bare mj_step loop    {:>10.0} steps/s", b.bare_steps_per_s);
+            println!("  one env              {:>10.0} steps/s  ({:.3}x bare)", b.env_steps_per_s, b.ratio_env_to_bare);
             println!(
                 "  vec env ({} envs, {} workers) {:>10.0} steps/s  ({:.3}x one env)",
                 b.vec_envs, b.vec_workers, b.vec_steps_per_s, b.ratio_vec_to_env

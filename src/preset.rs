@@ -156,10 +156,6 @@ const PRESETS: [(&str, &str); 5] = [
 
 /// The preset of a task, by its Gymnasium id.
 pub fn preset(env_id: &str) -> Preset {
-    let (_, text) = PRESETS
-        .iter()
-        .find(|(id, _)| *id == env_id)
-        .expect("every task has a preset");
-    toml::from_str(text)
-        .unwrap_or_else(|e| panic!("models preset for {env_id} does not parse: {e}"))
+    let (_, text) = PRESETS.iter().find(|(id, _)| *id == env_id).expect("every task has a preset");
+    toml::from_str(text).unwrap_or_else(|e| panic!("models preset for {env_id} does not parse: {e}"))
 }

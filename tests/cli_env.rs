@@ -4,10 +4,7 @@ use std::path::Path;
 use std::process::Command;
 
 fn zoo(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_zoo"))
-        .args(args)
-        .output()
-        .expect("run zoo");
+    let out = Command::new(env!("CARGO_BIN_EXE_zoo")).args(args).output().expect("run zoo");
     (
         out.status.code().unwrap_or(-1),
         String::from_utf8_lossy(&out.stdout).into(),
@@ -16,11 +13,7 @@ fn zoo(args: &[&str]) -> (i32, String, String) {
 }
 
 fn fixture(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fixtures/traces")
-        .join(name)
-        .display()
-        .to_string()
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/traces").join(name).display().to_string()
 }
 
 fn scratch(name: &str, contents: &str) -> String {
@@ -33,27 +26,10 @@ fn scratch(name: &str, contents: &str) -> String {
 
 #[test]
 fn replay_passes_and_prints_a_line_per_field() {
-    let (code, stdout, _) = zoo(&[
-        "env",
-        "replay",
-        "--trace",
-        &fixture("walker2d-v5-smooth-seed3.json"),
-    ]);
+    let (code, stdout, _) = zoo(&["env", "replay", "--trace", &fixture("walker2d-v5-smooth-seed3.json")]);
     assert_eq!(code, 0, "{stdout}");
-    for field in [
-        "obs0",
-        "obs ",
-        "reward",
-        "info.x_velocity",
-        "terminated",
-        "truncated",
-    ] {
-        assert!(
-            stdout
-                .lines()
-                .any(|l| l.starts_with(field) && l.ends_with("ok")),
-            "{field} missing:\n{stdout}"
-        );
+    for field in ["obs0", "obs ", "reward", "info.x_velocity", "terminated", "truncated"] {
+        assert!(stdout.lines().any(|l| l.starts_with(field) && l.ends_with("ok")), "{field} missing:\n{stdout}");
     }
 }
 
@@ -67,9 +43,7 @@ fn replay_fails_on_a_tolerance_it_cannot_meet() {
     let (code, stdout, _) = zoo(&["env", "replay", "--trace", &path]);
     assert_eq!(code, 1, "{stdout}");
     assert!(
-        stdout
-            .lines()
-            .any(|l| l.starts_with("reward") && l.contains("at step 10") && l.ends_with("FAIL")),
+        stdout.lines().any(|l| l.starts_with("reward") && l.contains("at step 10") && l.ends_with("FAIL")),
         "{stdout}"
     );
     // A looser tolerance accepts it.
@@ -83,10 +57,7 @@ fn bad_trace_files_get_clear_errors() {
     let truncated = scratch("truncated.json", &text[..text.len() / 2]);
     let (code, _, stderr) = zoo(&["env", "replay", "--trace", &truncated]);
     assert_eq!(code, 1);
-    assert!(
-        stderr.contains("not a valid trace file") && stderr.contains("EOF"),
-        "{stderr}"
-    );
+    assert!(stderr.contains("not a valid trace file") && stderr.contains("EOF"), "{stderr}");
 
     let malformed = scratch("malformed.json", "{\"env\": \"Hopper-v5\", oops}");
     let (code, _, stderr) = zoo(&["env", "replay", "--trace", &malformed]);
@@ -105,60 +76,38 @@ fn bad_trace_files_get_clear_errors() {
     let short = scratch("short.json", &trace.to_string());
     let (code, _, stderr) = zoo(&["env", "replay", "--trace", &short]);
     assert_eq!(code, 1);
-    assert!(
-        stderr.contains("rewards has 299 entries but actions has 300"),
-        "{stderr}"
-    );
+    assert!(stderr.contains("rewards has 299 entries but actions has 300"), "{stderr}");
 
     let mut trace: serde_json::Value = serde_json::from_str(&text).unwrap();
     trace["env"] = serde_json::json!("Hopper-v9");
     let unknown = scratch("unknown.json", &trace.to_string());
     let (code, _, stderr) = zoo(&["env", "replay", "--trace", &unknown]);
     assert_eq!(code, 1);
-    assert!(
-        stderr.contains("unknown environment 'Hopper-v9'") && stderr.contains("walker2d"),
-        "{stderr}"
-    );
+    assert!(stderr.contains("unknown environment 'Hopper-v9'") && stderr.contains("walker2d"), "{stderr}");
 
     let mut trace: serde_json::Value = serde_json::from_str(&text).unwrap();
     trace["actions"][4] = serde_json::json!([0.1, 0.2]);
     let wrong = scratch("wrong_action.json", &trace.to_string());
     let (code, _, stderr) = zoo(&["env", "replay", "--trace", &wrong]);
     assert_eq!(code, 1);
-    assert!(
-        stderr.contains("step 4") && stderr.contains("action has 2 elements, expected 3"),
-        "{stderr}"
-    );
+    assert!(stderr.contains("step 4") && stderr.contains("action has 2 elements, expected 3"), "{stderr}");
 
     let (code, _, stderr) = zoo(&["env", "replay", "--trace", "/nonexistent/trace.json"]);
     assert_eq!(code, 1);
-    assert!(
-        stderr.contains("cannot read trace /nonexistent/trace.json"),
-        "{stderr}"
-    );
+    assert!(stderr.contains("cannot read trace /nonexistent/trace.json"), "{stderr}");
 }
 
 #[test]
 fn bench_env_prints_a_json_line() {
-    let (code, stdout, stderr) = zoo(&[
-        "bench", "env", "--env", "hopper", "--steps", "500", "--json",
-    ]);
+    let (code, stdout, stderr) = zoo(&["bench", "env", "--env", "hopper", "--steps", "500", "--json"]);
     assert_eq!(code, 0, "{stderr}");
     let last: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
     assert_eq!(last["bench"], "env");
     assert_eq!(last["env"], "Hopper-v5");
-    for key in [
-        "bare_steps_per_s",
-        "env_steps_per_s",
-        "vec_steps_per_s",
-        "ratio_env_to_bare",
-    ] {
+    for key in ["bare_steps_per_s", "env_steps_per_s", "vec_steps_per_s", "ratio_env_to_bare"] {
         assert!(last[key].as_f64().unwrap() > 0.0, "{key}");
     }
     let (code, _, stderr) = zoo(&["bench", "env", "--env", "cartpole"]);
     assert_eq!(code, 1);
-    assert!(
-        stderr.contains("unknown environment 'cartpole'"),
-        "{stderr}"
-    );
+    assert!(stderr.contains("unknown environment 'cartpole'"), "{stderr}");
 }

@@ -22,46 +22,22 @@ fn traces() -> Vec<PathBuf> {
 #[test]
 fn every_trace_replays_within_tolerance() {
     let paths = traces();
-    assert!(
-        paths.len() >= 20,
-        "expected the committed traces, found {}",
-        paths.len()
-    );
+    assert!(paths.len() >= 20, "expected the committed traces, found {}", paths.len());
     let mut failures = Vec::new();
     for path in &paths {
         let report = replay_file(path).unwrap_or_else(|e| panic!("{e}"));
         let worst = report.fields.iter().map(|f| f.max_abs).fold(0.0, f64::max);
-        println!(
-            "{}: {} steps, worst deviation {worst:.3e}",
-            path.display(),
-            report.steps
-        );
+        println!("{}: {} steps, worst deviation {worst:.3e}", path.display(), report.steps);
         if !report.passed(TOL) {
-            failures.push(format!(
-                "{}\n  {}",
-                path.display(),
-                report.lines(TOL).join("\n  ")
-            ));
+            failures.push(format!("{}\n  {}", path.display(), report.lines(TOL).join("\n  ")));
         }
         // Observations, rewards and termination are never skipped.
         for field in ["obs0", "obs", "reward"] {
-            assert!(
-                report.fields.iter().any(|f| f.field == field),
-                "{field} not compared"
-            );
+            assert!(report.fields.iter().any(|f| f.field == field), "{field} not compared");
         }
-        assert!(
-            report.skipped_info_keys.is_empty(),
-            "{}: skipped {:?}",
-            path.display(),
-            report.skipped_info_keys
-        );
+        assert!(report.skipped_info_keys.is_empty(), "{}: skipped {:?}", path.display(), report.skipped_info_keys);
     }
-    assert!(
-        failures.is_empty(),
-        "traces out of tolerance:\n{}",
-        failures.join("\n")
-    );
+    assert!(failures.is_empty(), "traces out of tolerance:\n{}", failures.join("\n"));
 }
 
 /// The fixtures exercise what the issue asks for: several seeds per task, contacts for 200+
@@ -84,19 +60,9 @@ fn traces_cover_every_task_falls_and_the_time_limit() {
         if id != "Humanoid-v5" {
             let truncated_at: Vec<usize> = of_task
                 .iter()
-                .flat_map(|t| {
-                    t.truncated
-                        .iter()
-                        .enumerate()
-                        .filter(|(_, x)| **x)
-                        .map(|(i, _)| i)
-                })
+                .flat_map(|t| t.truncated.iter().enumerate().filter(|(_, x)| **x).map(|(i, _)| i))
                 .collect();
-            assert_eq!(
-                truncated_at,
-                vec![999],
-                "{id}: truncation must come exactly at the 1000th step"
-            );
+            assert_eq!(truncated_at, vec![999], "{id}: truncation must come exactly at the 1000th step");
         }
     }
 }
@@ -104,10 +70,7 @@ fn traces_cover_every_task_falls_and_the_time_limit() {
 /// Replay can fail: a perturbed observation, reward or termination flag is caught.
 #[test]
 fn replay_detects_deviations() {
-    let path = traces()
-        .into_iter()
-        .find(|p| p.ends_with("hopper-v5-uniform-seed0.json"))
-        .unwrap();
+    let path = traces().into_iter().find(|p| p.ends_with("hopper-v5-uniform-seed0.json")).unwrap();
     let clean = Trace::load(&path).unwrap();
 
     let mut trace = clean.clone();
@@ -136,23 +99,12 @@ fn replay_detects_deviations() {
 /// An info key the env does not report is listed as skipped, not failed.
 #[test]
 fn unknown_info_keys_are_skipped() {
-    let path = traces()
-        .into_iter()
-        .find(|p| p.ends_with("hopper-v5-uniform-seed0.json"))
-        .unwrap();
+    let path = traces().into_iter().find(|p| p.ends_with("hopper-v5-uniform-seed0.json")).unwrap();
     let mut trace = Trace::load(&path).unwrap();
     let steps = trace.actions.len();
-    trace.info_keys_numeric.insert(
-        "not_a_key".into(),
-        vec![zoo::envs::trace::InfoValue::Scalar(1.0); steps],
-    );
+    trace.info_keys_numeric.insert("not_a_key".into(), vec![zoo::envs::trace::InfoValue::Scalar(1.0); steps]);
     let report = replay(&trace).unwrap();
     assert_eq!(report.skipped_info_keys, vec!["not_a_key".to_string()]);
     assert!(report.passed(TOL));
-    assert!(
-        report
-            .lines(TOL)
-            .iter()
-            .any(|l| l.contains("not_a_key") && l.contains("skipped"))
-    );
+    assert!(report.lines(TOL).iter().any(|l| l.contains("not_a_key") && l.contains("skipped")));
 }

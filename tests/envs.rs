@@ -40,16 +40,8 @@ fn dimensions_timing_and_bounds_match_gymnasium() {
         assert_eq!(env.spec().act_dim, act_dim, "{id}");
         assert!((env.dt() - dt).abs() < 1e-15, "{id}: dt {}", env.dt());
         assert_eq!(env.spec().max_episode_steps, 1000);
-        assert!(
-            env.action_low().iter().all(|&l| l == -bound),
-            "{id}: {:?}",
-            env.action_low()
-        );
-        assert!(
-            env.action_high().iter().all(|&h| h == bound),
-            "{id}: {:?}",
-            env.action_high()
-        );
+        assert!(env.action_low().iter().all(|&l| l == -bound), "{id}: {:?}", env.action_low());
+        assert!(env.action_high().iter().all(|&h| h == bound), "{id}: {:?}", env.action_high());
         assert_eq!(env.data().qpos().len(), nq, "{id}");
         assert_eq!(env.data().qvel().len(), nv, "{id}");
         assert_eq!(env.reset(Some(3)).len(), obs_dim);
@@ -77,55 +69,28 @@ fn reset_noise_has_the_specified_distribution() {
             pos.extend(env.data().qpos().iter().zip(&init).map(|(q, q0)| q - q0));
             vel.extend_from_slice(env.data().qvel());
         }
-        assert!(
-            pos.iter().all(|d| d.abs() <= c),
-            "{id}: qpos noise outside [-c, c]"
-        );
+        assert!(pos.iter().all(|d| d.abs() <= c), "{id}: qpos noise outside [-c, c]");
         let moments = |v: &[f64]| {
             let mean = v.iter().sum::<f64>() / v.len() as f64;
-            (
-                mean,
-                v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64,
-            )
+            (mean, v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64)
         };
         let (mean, var) = moments(&pos);
         let uniform_var = c * c / 3.0;
         // Standard errors: mean ~ sqrt(var/n), variance ~ var·sqrt(0.8/n) for a uniform.
         let n = pos.len() as f64;
-        assert!(
-            mean.abs() < 5.0 * (uniform_var / n).sqrt(),
-            "{id}: qpos noise mean {mean}"
-        );
-        assert!(
-            (var - uniform_var).abs() < 5.0 * uniform_var * (0.8 / n).sqrt(),
-            "{id}: qpos var {var}"
-        );
+        assert!(mean.abs() < 5.0 * (uniform_var / n).sqrt(), "{id}: qpos noise mean {mean}");
+        assert!((var - uniform_var).abs() < 5.0 * uniform_var * (0.8 / n).sqrt(), "{id}: qpos var {var}");
 
         let (mean, var) = moments(&vel);
         let n = vel.len() as f64;
-        let (expected_var, var_se) = if normal {
-            (c * c, c * c * (2.0 / n).sqrt())
-        } else {
-            (uniform_var, uniform_var * (0.8 / n).sqrt())
-        };
-        assert!(
-            mean.abs() < 5.0 * (expected_var / n).sqrt(),
-            "{id}: qvel noise mean {mean}"
-        );
-        assert!(
-            (var - expected_var).abs() < 5.0 * var_se,
-            "{id}: qvel var {var}, expected {expected_var}"
-        );
+        let (expected_var, var_se) =
+            if normal { (c * c, c * c * (2.0 / n).sqrt()) } else { (uniform_var, uniform_var * (0.8 / n).sqrt()) };
+        assert!(mean.abs() < 5.0 * (expected_var / n).sqrt(), "{id}: qvel noise mean {mean}");
+        assert!((var - expected_var).abs() < 5.0 * var_se, "{id}: qvel var {var}, expected {expected_var}");
         if !normal {
-            assert!(
-                vel.iter().all(|v| v.abs() <= c),
-                "{id}: uniform qvel noise outside [-c, c]"
-            );
+            assert!(vel.iter().all(|v| v.abs() <= c), "{id}: uniform qvel noise outside [-c, c]");
         } else {
-            assert!(
-                vel.iter().any(|v| v.abs() > 2.0 * c),
-                "{id}: normal noise never leaves 2c"
-            );
+            assert!(vel.iter().any(|v| v.abs() > 2.0 * c), "{id}: normal noise never leaves 2c");
         }
     }
 }
@@ -156,10 +121,7 @@ fn time_limit_truncates_at_step_1000() {
         assert_eq!(step.truncated, t == 1000, "step {t}");
     }
     env.reset(Some(1));
-    assert!(
-        !env.step(&zero).unwrap().truncated,
-        "reset restarts the time limit"
-    );
+    assert!(!env.step(&zero).unwrap().truncated, "reset restarts the time limit");
 }
 
 /// Like Gymnasium, the env applies an out-of-range action unclipped to data.ctrl (MuJoCo clamps
@@ -182,34 +144,17 @@ fn bad_actions_are_rejected_and_leave_the_env_unchanged() {
         env.reset(Some(0));
         let before = env.obs().to_vec();
         let err = env.step(&vec![0.0; act_dim + 1]).unwrap_err();
-        assert_eq!(
-            err,
-            EnvError::ActionLength {
-                env: env.spec().id,
-                expected: act_dim,
-                got: act_dim + 1
-            }
-        );
-        assert!(
-            err.to_string().contains(&format!("expected {act_dim}")),
-            "{err}"
-        );
+        assert_eq!(err, EnvError::ActionLength { env: env.spec().id, expected: act_dim, got: act_dim + 1 });
+        assert!(err.to_string().contains(&format!("expected {act_dim}")), "{err}");
         assert!(env.step(&[]).is_err());
         for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
             let mut action = vec![0.0; act_dim];
             action[act_dim - 1] = bad;
             let err = env.step(&action).unwrap_err();
-            assert!(
-                matches!(err, EnvError::ActionNotFinite { index, .. } if index == act_dim - 1),
-                "{err}"
-            );
+            assert!(matches!(err, EnvError::ActionNotFinite { index, .. } if index == act_dim - 1), "{err}");
             assert!(err.to_string().contains("finite"), "{err}");
         }
-        assert_eq!(
-            env.obs(),
-            &before[..],
-            "{id}: a rejected action moved the env"
-        );
+        assert_eq!(env.obs(), &before[..], "{id}: a rejected action moved the env");
         assert_eq!(env.elapsed_steps(), 0);
     }
 }
@@ -218,13 +163,7 @@ fn bad_actions_are_rejected_and_leave_the_env_unchanged() {
 fn reset_to_state_rejects_wrong_lengths() {
     let mut env = make("hopper").unwrap();
     let err = env.reset_to_state(&[0.0; 5], &[0.0; 6]).unwrap_err();
-    assert!(
-        err.to_string().contains("qpos has 5 elements, expected 6"),
-        "{err}"
-    );
+    assert!(err.to_string().contains("qpos has 5 elements, expected 6"), "{err}");
     let err = env.reset_to_state(&[0.0; 6], &[0.0; 7]).unwrap_err();
-    assert!(
-        err.to_string().contains("qvel has 7 elements, expected 6"),
-        "{err}"
-    );
+    assert!(err.to_string().contains("qvel has 7 elements, expected 6"), "{err}");
 }

@@ -15,35 +15,16 @@ use zoo::nn::Adam;
 use zoo::nn::inference::MlpWeights;
 
 /// Runs SVGD with plain steps on a Gaussian target and returns the particles.
-fn svgd_on_gaussian(
-    mean: &[f64],
-    precision: &[Vec<f64>],
-    k: usize,
-    steps: usize,
-    eps: f64,
-) -> Vec<Vec<f64>> {
+fn svgd_on_gaussian(mean: &[f64], precision: &[Vec<f64>], k: usize, steps: usize, eps: f64) -> Vec<Vec<f64>> {
     let d = mean.len();
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     // Start far from the target, tightly bunched.
-    let mut x: Vec<Vec<f64>> = (0..k)
-        .map(|_| {
-            (0..d)
-                .map(|_| -3.0 + 0.1 * rng.sample::<f64, _>(StandardNormal))
-                .collect()
-        })
-        .collect();
+    let mut x: Vec<Vec<f64>> =
+        (0..k).map(|_| (0..d).map(|_| -3.0 + 0.1 * rng.sample::<f64, _>(StandardNormal)).collect()).collect();
     for _ in 0..steps {
         let grads: Vec<Vec<f64>> = x
             .iter()
-            .map(|xi| {
-                (0..d)
-                    .map(|a| {
-                        -(0..d)
-                            .map(|b| precision[a][b] * (xi[b] - mean[b]))
-                            .sum::<f64>()
-                    })
-                    .collect()
-            })
+            .map(|xi| (0..d).map(|a| -(0..d).map(|b| precision[a][b] * (xi[b] - mean[b])).sum::<f64>()).collect())
             .collect();
         let (phi, _) = svgd_direction(&x, &grads);
         for (xi, p) in x.iter_mut().zip(&phi) {
@@ -56,10 +37,7 @@ fn svgd_on_gaussian(
 fn moments(x: &[Vec<f64>], dim: usize) -> (f64, f64) {
     let n = x.len() as f64;
     let m = x.iter().map(|v| v[dim]).sum::<f64>() / n;
-    (
-        m,
-        (x.iter().map(|v| (v[dim] - m).powi(2)).sum::<f64>() / n).sqrt(),
-    )
+    (m, (x.iter().map(|v| (v[dim] - m).powi(2)).sum::<f64>() / n).sqrt())
 }
 
 /// Particles on N(2, 0.5²) settle at its mean and spread: |mean − 2| < 0.05 and the sample
@@ -76,24 +54,12 @@ fn svgd_recovers_a_1d_gaussian() {
 /// A 2-D Gaussian with mean (1, −1) and std (1, 0.5) (precision diag(1, 4)).
 #[test]
 fn svgd_recovers_a_2d_gaussian() {
-    let x = svgd_on_gaussian(
-        &[1.0, -1.0],
-        &[vec![1.0, 0.0], vec![0.0, 4.0]],
-        60,
-        4000,
-        0.05,
-    );
+    let x = svgd_on_gaussian(&[1.0, -1.0], &[vec![1.0, 0.0], vec![0.0, 4.0]], 60, 4000, 0.05);
     let (m0, s0) = moments(&x, 0);
     let (m1, s1) = moments(&x, 1);
     println!("2-D: mean ({m0:.4}, {m1:.4}), std ({s0:.4}, {s1:.4})");
-    assert!(
-        (m0 - 1.0).abs() < 0.1 && (m1 + 1.0).abs() < 0.05,
-        "mean ({m0}, {m1})"
-    );
-    assert!(
-        (s0 - 1.0).abs() < 0.15 && (s1 - 0.5).abs() < 0.075,
-        "std ({s0}, {s1})"
-    );
+    assert!((m0 - 1.0).abs() < 0.1 && (m1 + 1.0).abs() < 0.05, "mean ({m0}, {m1})");
+    assert!((s0 - 1.0).abs() < 0.15 && (s1 - 0.5).abs() < 0.075, "std ({s0}, {s1})");
 }
 
 /// With K = 1 an SVGD step is exactly an Adam step of gradient ascent.
@@ -113,23 +79,13 @@ fn one_particle_svgd_step_is_adam_ascent() {
 
 fn disc(k: usize, likelihood: Likelihood, entropy_bonus: f64) -> Discriminator {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let config = DiscConfig {
-        particles: k,
-        hidden: vec![16, 16],
-        likelihood,
-        entropy_bonus,
-        ..DiscConfig::default()
-    };
+    let config = DiscConfig { particles: k, hidden: vec![16, 16], likelihood, entropy_bonus, ..DiscConfig::default() };
     Discriminator::new(3, 2, config, DType::F64, &mut rng).unwrap()
 }
 
 fn blob(n: usize, centre: f64, rng: &mut impl Rng) -> (Vec<f64>, Vec<f64>) {
-    let obs = (0..n * 3)
-        .map(|_| centre + 0.3 * rng.sample::<f64, _>(StandardNormal))
-        .collect();
-    let act = (0..n * 2)
-        .map(|_| centre + 0.3 * rng.sample::<f64, _>(StandardNormal))
-        .collect();
+    let obs = (0..n * 3).map(|_| centre + 0.3 * rng.sample::<f64, _>(StandardNormal)).collect();
+    let act = (0..n * 2).map(|_| centre + 0.3 * rng.sample::<f64, _>(StandardNormal)).collect();
     (obs, act)
 }
 
@@ -142,16 +98,8 @@ fn discriminator_loss_falls_on_separable_data() {
     d.update_norm(&ao, &aa);
     d.update_norm(&eo, &ea);
     let seg: Vec<Vec<usize>> = vec![(0..200).collect()];
-    let agent = Pairs {
-        obs: &ao,
-        actions: &aa,
-        segments: &seg,
-    };
-    let expert = Pairs {
-        obs: &eo,
-        actions: &ea,
-        segments: &seg,
-    };
+    let agent = Pairs { obs: &ao, actions: &aa, segments: &seg };
+    let expert = Pairs { obs: &eo, actions: &ea, segments: &seg };
     let first = d.svgd_step(&agent, &expert).unwrap();
     let mut last = first;
     for _ in 0..30 {
@@ -161,28 +109,11 @@ fn discriminator_loss_falls_on_separable_data() {
         "loss {:.4} -> {:.4}, accuracy {:.3}/{:.3}",
         first.loss, last.loss, last.expert_accuracy, last.agent_accuracy
     );
-    assert!(
-        last.loss < 0.2 * first.loss,
-        "{} -> {}",
-        first.loss,
-        last.loss
-    );
+    assert!(last.loss < 0.2 * first.loss, "{} -> {}", first.loss, last.loss);
     assert!(last.expert_accuracy > 0.9 && last.agent_accuracy > 0.9);
     // The learned cost is low on expert-like pairs and high on agent-like pairs.
-    let ce = d
-        .predictive_cost(&eo, &ea)
-        .unwrap()
-        .cost
-        .iter()
-        .sum::<f64>()
-        / 200.0;
-    let ca = d
-        .predictive_cost(&ao, &aa)
-        .unwrap()
-        .cost
-        .iter()
-        .sum::<f64>()
-        / 200.0;
+    let ce = d.predictive_cost(&eo, &ea).unwrap().cost.iter().sum::<f64>() / 200.0;
+    let ca = d.predictive_cost(&ao, &aa).unwrap().cost.iter().sum::<f64>() / 200.0;
     assert!(ce < ca - 1.0, "expert cost {ce}, agent cost {ca}");
 }
 
@@ -199,22 +130,11 @@ fn particle_logits(d: &Discriminator, obs: &[f64], act: &[f64]) -> Vec<Vec<f64>>
         .map(|k| {
             let layers: Vec<(Vec<f64>, Vec<f64>)> = (0..3)
                 .map(|i| {
-                    let find = |s: &str| {
-                        tensors
-                            .iter()
-                            .find(|t| t.0 == format!("{k}.l{i}.{s}"))
-                            .unwrap()
-                            .2
-                            .clone()
-                    };
+                    let find = |s: &str| tensors.iter().find(|t| t.0 == format!("{k}.l{i}.{s}")).unwrap().2.clone();
                     (find("weight"), find("bias"))
                 })
                 .collect();
-            MlpWeights {
-                layers,
-                sizes: vec![5, 16, 16, 1],
-            }
-            .forward(&rows)
+            MlpWeights { layers, sizes: vec![5, 16, 16, 1] }.forward(&rows)
         })
         .collect()
 }
@@ -238,20 +158,13 @@ fn predictive_cost_is_the_mean_of_the_particles_costs() {
         assert!((cost.cost[i] - mean).abs() < 1e-12);
         assert!((cost.std[i] - std).abs() < 1e-12);
         assert!((cost.reward()[i] + mean).abs() < 1e-12);
-        for k in 0..4 {
-            assert!((cost.particles[i * 4 + k] - per[k]).abs() < 1e-12);
+        for (k, p) in per.iter().enumerate() {
+            assert!((cost.particles[i * 4 + k] - p).abs() < 1e-12);
         }
     }
     // One particle has no spread.
     let single = disc(1, Likelihood::Surrogate, 0.0);
-    assert!(
-        single
-            .predictive_cost(&o, &a)
-            .unwrap()
-            .std
-            .iter()
-            .all(|&s| s == 0.0)
-    );
+    assert!(single.predictive_cost(&o, &a).unwrap().std.iter().all(|&s| s == 0.0));
 }
 
 /// Eq. 19 on a small example: log Σ_n exp(F_A^(n)) + log Σ_n exp(F_E^(n)), with F the summed
@@ -266,44 +179,26 @@ fn eq19_objective_matches_a_direct_computation() {
     d.update_norm(&eo, &ea);
     let agent_segments = vec![vec![0, 1, 2], vec![3, 4], vec![5, 6]];
     let expert_segments = vec![vec![0, 1, 2, 3], vec![4, 5]];
-    let agent = Pairs {
-        obs: &ao,
-        actions: &aa,
-        segments: &agent_segments,
-    };
-    let expert = Pairs {
-        obs: &eo,
-        actions: &ea,
-        segments: &expert_segments,
-    };
+    let agent = Pairs { obs: &ao, actions: &aa, segments: &agent_segments };
+    let expert = Pairs { obs: &eo, actions: &ea, segments: &expert_segments };
     let (objective, _) = d.objective(&agent, &expert).unwrap();
     let ours = zoo::nn::to_f64(&objective).unwrap();
     let la = particle_logits(&d, &ao, &aa);
     let le = particle_logits(&d, &eo, &ea);
     let lse = |v: Vec<f64>| v.iter().map(|x| x.exp()).sum::<f64>().ln();
     for k in 0..2 {
-        let fa: Vec<f64> = agent_segments
-            .iter()
-            .map(|s| s.iter().map(|&i| -softplus(la[k][i])).sum())
-            .collect();
-        let fe: Vec<f64> = expert_segments
-            .iter()
-            .map(|s| s.iter().map(|&i| -softplus(-le[k][i])).sum())
-            .collect();
+        let fa: Vec<f64> = agent_segments.iter().map(|s| s.iter().map(|&i| -softplus(la[k][i])).sum()).collect();
+        let fe: Vec<f64> = expert_segments.iter().map(|s| s.iter().map(|&i| -softplus(-le[k][i])).sum()).collect();
         let direct = lse(fa) + lse(fe);
-        assert!(
-            (ours[k] - direct).abs() < 1e-10,
-            "particle {k}: {} vs {direct}",
-            ours[k]
-        );
+        assert!((ours[k] - direct).abs() < 1e-10, "particle {k}: {} vs {direct}", ours[k]);
     }
     // The surrogate is the plain sum.
     let mut s = disc(2, Likelihood::Surrogate, 0.0);
     s.norm = d.norm.clone();
     s.nets.set_particles(&d.nets.particles().unwrap()).unwrap();
     let (surrogate, _) = s.objective(&agent, &expert).unwrap();
-    let direct: f64 = la[0].iter().map(|&l| -softplus(l)).sum::<f64>()
-        + le[0].iter().map(|&l| -softplus(-l)).sum::<f64>();
+    let direct: f64 =
+        la[0].iter().map(|&l| -softplus(l)).sum::<f64>() + le[0].iter().map(|&l| -softplus(-l)).sum::<f64>();
     assert!((zoo::nn::to_f64(&surrogate).unwrap()[0] - direct).abs() < 1e-10);
 }
 
@@ -316,11 +211,7 @@ fn gaussian_prior_adds_its_gradient() {
     with_prior.config.prior_std = Some(2.0);
     let (o, a) = blob(10, 0.0, &mut rng);
     let seg = vec![(0..10).collect::<Vec<_>>()];
-    let pairs = Pairs {
-        obs: &o,
-        actions: &a,
-        segments: &seg,
-    };
+    let pairs = Pairs { obs: &o, actions: &a, segments: &seg };
     let (g0, _) = plain.grad_log_posterior(&pairs, &pairs).unwrap();
     let (g1, _) = with_prior.grad_log_posterior(&pairs, &pairs).unwrap();
     let phi = plain.nets.particles().unwrap();
@@ -332,10 +223,8 @@ fn gaussian_prior_adds_its_gradient() {
 }
 
 fn demos() -> Demonstrations {
-    Demonstrations::load(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("checkpoints/experts/hopper-demos.safetensors"),
-    )
-    .unwrap()
+    Demonstrations::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("checkpoints/experts/hopper-demos.safetensors"))
+        .unwrap()
 }
 
 fn scratch(name: &str) -> PathBuf {
@@ -361,10 +250,7 @@ fn resume_ends_identical_to_an_uninterrupted_run() {
     let task = task_by_name("hopper").unwrap();
     let demos = demos();
     for algo in [Algo::Bgail, Algo::Gail] {
-        let (a, b) = (
-            scratch(&format!("straight-{}", algo.name())),
-            scratch(&format!("resumed-{}", algo.name())),
-        );
+        let (a, b) = (scratch(&format!("straight-{}", algo.name())), scratch(&format!("resumed-{}", algo.name())));
         let opts = |out: &PathBuf, resume, stop_after| TrainOptions {
             seed: 3,
             out: out.clone(),
@@ -374,27 +260,14 @@ fn resume_ends_identical_to_an_uninterrupted_run() {
             stop_after,
         };
         train(task, &demos, small_config(algo, 4), &opts(&a, false, None)).unwrap();
-        train(
-            task,
-            &demos,
-            small_config(algo, 4),
-            &opts(&b, false, Some(2)),
-        )
-        .unwrap();
+        train(task, &demos, small_config(algo, 4), &opts(&b, false, Some(2))).unwrap();
         train(task, &demos, small_config(algo, 4), &opts(&b, true, None)).unwrap();
         let ca = zoo::checkpoint::Checkpoint::load(&a.join("last.safetensors")).unwrap();
         let cb = zoo::checkpoint::Checkpoint::load(&b.join("last.safetensors")).unwrap();
         assert_eq!(ca.meta("iteration"), Some("4"));
-        assert_eq!(
-            ca.tensors.keys().collect::<Vec<_>>(),
-            cb.tensors.keys().collect::<Vec<_>>()
-        );
+        assert_eq!(ca.tensors.keys().collect::<Vec<_>>(), cb.tensors.keys().collect::<Vec<_>>());
         for (name, t) in &ca.tensors {
-            assert!(
-                t == &cb.tensors[name],
-                "{}: tensor {name} differs after resuming",
-                algo.name()
-            );
+            assert!(t == &cb.tensors[name], "{}: tensor {name} differs after resuming", algo.name());
         }
         // The metrics agree too, but for the wall-clock column.
         let strip = |p: &Path| -> Vec<String> {
@@ -402,12 +275,7 @@ fn resume_ends_identical_to_an_uninterrupted_run() {
                 .unwrap()
                 .lines()
                 .map(|l| {
-                    l.split(',')
-                        .enumerate()
-                        .filter(|(i, _)| *i != 2)
-                        .map(|(_, v)| v)
-                        .collect::<Vec<_>>()
-                        .join(",")
+                    l.split(',').enumerate().filter(|(i, _)| *i != 2).map(|(_, v)| v).collect::<Vec<_>>().join(",")
                 })
                 .collect()
         };
@@ -420,32 +288,13 @@ fn resume_ends_identical_to_an_uninterrupted_run() {
 fn resuming_from_a_corrupt_checkpoint_fails_clearly() {
     let task = task_by_name("hopper").unwrap();
     let out = scratch("corrupt");
-    let opts = TrainOptions {
-        seed: 1,
-        out: out.clone(),
-        resume: false,
-        workers: 1,
-        progress: false,
-        stop_after: None,
-    };
+    let opts = TrainOptions { seed: 1, out: out.clone(), resume: false, workers: 1, progress: false, stop_after: None };
     train(task, &demos(), small_config(Algo::Gail, 1), &opts).unwrap();
     let last = out.join("last.safetensors");
     let bytes = std::fs::read(&last).unwrap();
     std::fs::write(&last, &bytes[..bytes.len() / 3]).unwrap();
-    let err = train(
-        task,
-        &demos(),
-        small_config(Algo::Gail, 2),
-        &TrainOptions {
-            resume: true,
-            ..opts
-        },
-    )
-    .unwrap_err();
-    assert!(
-        format!("{err:#}").contains("truncated or corrupt"),
-        "{err:#}"
-    );
+    let err = train(task, &demos(), small_config(Algo::Gail, 2), &TrainOptions { resume: true, ..opts }).unwrap_err();
+    assert!(format!("{err:#}").contains("truncated or corrupt"), "{err:#}");
 }
 
 #[test]
@@ -462,10 +311,7 @@ fn demonstrations_of_another_task_are_refused() {
     let mut config = small_config(Algo::Gail, 1);
     config.n_envs = 2;
     let err = train(task, &demos(), config, &opts).unwrap_err();
-    assert!(
-        err.to_string().contains("demonstrations are of Hopper-v5"),
-        "{err}"
-    );
+    assert!(err.to_string().contains("demonstrations are of Hopper-v5"), "{err}");
 }
 
 /// A short seeded GAIL run (K = 1) on Hopper raises the true return.
@@ -478,13 +324,9 @@ fn short_gail_run_on_hopper_raises_the_true_return() {
     config.iterations = 25;
     let mut trainer = zoo::imitation::trainer::Trainer::new(task, &demos, config, 0, 2).unwrap();
     let score = |t: &zoo::imitation::trainer::Trainer| {
-        let actor = zoo::eval::PolicyActor {
-            policy: t.agent.policy_weights().unwrap(),
-            norm: t.agent.obs_norm.clone(),
-        };
-        zoo::eval::evaluate(task, &actor, 10, 77, true, 2)
-            .unwrap()
-            .mean
+        let actor =
+            zoo::eval::PolicyActor { policy: t.agent.policy_weights().unwrap(), norm: t.agent.obs_norm.clone() };
+        zoo::eval::evaluate(task, &actor, 10, 77, true, 2).unwrap().mean
     };
     let before = score(&trainer);
     for _ in 0..25 {
@@ -492,8 +334,5 @@ fn short_gail_run_on_hopper_raises_the_true_return() {
     }
     let after = score(&trainer);
     println!("true return over 10 stochastic episodes: {before:.1} -> {after:.1}");
-    assert!(
-        after > 2.0 * before && after > before + 50.0,
-        "{before} -> {after}"
-    );
+    assert!(after > 2.0 * before && after > before + 50.0, "{before} -> {after}");
 }

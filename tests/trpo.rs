@@ -20,12 +20,7 @@ fn outputs(policy: &GaussianPolicy, obs: &Tensor) -> Tensor {
 }
 
 fn relative_error(a: &[f64], b: &[f64]) -> f64 {
-    let num: f64 = a
-        .iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).powi(2))
-        .sum::<f64>()
-        .sqrt();
+    let num: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
     let den: f64 = b.iter().map(|y| y * y).sum::<f64>().sqrt();
     num / den
 }
@@ -33,30 +28,17 @@ fn relative_error(a: &[f64], b: &[f64]) -> f64 {
 /// For a Gaussian, the Fisher information in the head's outputs is diagonal: 1/σ² for each
 /// mean and 2 for each log σ. So F = (1/B) Σ_b J_bᵀ M_b J_b, which we form without second-order
 /// autodiff: J v by central differences, then Jᵀ (M J v) by one ordinary backward pass.
-fn gauss_newton_product(
-    policy: &GaussianPolicy,
-    params: &Params,
-    obs: &Tensor,
-    v: &[f64],
-) -> Vec<f64> {
+fn gauss_newton_product(policy: &GaussianPolicy, params: &Params, obs: &Tensor, v: &[f64]) -> Vec<f64> {
     let theta = params.flatten().unwrap();
     let eps = 1e-5;
     let shifted = |sign: f64| {
-        let t: Vec<f64> = theta
-            .iter()
-            .zip(v)
-            .map(|(t, d)| t + sign * eps * d)
-            .collect();
+        let t: Vec<f64> = theta.iter().zip(v).map(|(t, d)| t + sign * eps * d).collect();
         params.set_flat(&t).unwrap();
         to_f64(&outputs(policy, obs)).unwrap()
     };
     let (plus, minus) = (shifted(1.0), shifted(-1.0));
     params.set_flat(&theta).unwrap();
-    let jv: Vec<f64> = plus
-        .iter()
-        .zip(&minus)
-        .map(|(p, m)| (p - m) / (2.0 * eps))
-        .collect();
+    let jv: Vec<f64> = plus.iter().zip(&minus).map(|(p, m)| (p - m) / (2.0 * eps)).collect();
 
     let out = outputs(policy, obs);
     let (rows, width) = out.dims2().unwrap();
@@ -78,16 +60,10 @@ fn gauss_newton_product(
 fn fisher_vector_product_matches_gauss_newton_in_f64() {
     for state_dependent in [true, false] {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
-        let policy =
-            GaussianPolicy::new(5, 3, &[16, 16], state_dependent, DType::F64, &mut rng).unwrap();
+        let policy = GaussianPolicy::new(5, 3, &[16, 16], state_dependent, DType::F64, &mut rng).unwrap();
         let params = Params::new(policy.named_vars());
         // Move away from the near-constant initial head so the test sees real curvature.
-        let theta: Vec<f64> = params
-            .flatten()
-            .unwrap()
-            .iter()
-            .map(|t| t + rng.random_range(-0.3..0.3))
-            .collect();
+        let theta: Vec<f64> = params.flatten().unwrap().iter().map(|t| t + rng.random_range(-0.3..0.3)).collect();
         params.set_flat(&theta).unwrap();
         let obs = matrix(&random(40 * 5, &mut rng), 40, 5, DType::F64).unwrap();
         let old = policy.dist(&obs).unwrap().detach();
@@ -98,10 +74,7 @@ fn fisher_vector_product_matches_gauss_newton_in_f64() {
             let err = relative_error(&fvp, &reference);
             println!("state-dependent {state_dependent}, trial {trial}: relative error {err:.3e}");
             assert!(err <= 1e-6, "relative error {err}");
-            assert!(
-                fvp.iter().map(|x| x.abs()).sum::<f64>() > 1e-3,
-                "FVP must not vanish"
-            );
+            assert!(fvp.iter().map(|x| x.abs()).sum::<f64>() > 1e-3, "FVP must not vanish");
         }
     }
 }
@@ -111,12 +84,7 @@ fn fisher_vector_product_in_f32_is_close() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let policy64 = GaussianPolicy::new(4, 2, &[8], true, DType::F64, &mut rng).unwrap();
     let params64 = Params::new(policy64.named_vars());
-    let theta: Vec<f64> = params64
-        .flatten()
-        .unwrap()
-        .iter()
-        .map(|t| t + rng.random_range(-0.3..0.3))
-        .collect();
+    let theta: Vec<f64> = params64.flatten().unwrap().iter().map(|t| t + rng.random_range(-0.3..0.3)).collect();
     params64.set_flat(&theta).unwrap();
     let policy32 = GaussianPolicy::new(4, 2, &[8], true, DType::F32, &mut rng).unwrap();
     let params32 = Params::new(policy32.named_vars());
@@ -128,10 +96,7 @@ fn fisher_vector_product_in_f32_is_close() {
         let old = policy.dist(&obs).unwrap().detach();
         fisher_vector_product(policy, params, &obs, &old, &v).unwrap()
     };
-    let err = relative_error(
-        &fvp(&policy32, &params32, DType::F32),
-        &fvp(&policy64, &params64, DType::F64),
-    );
+    let err = relative_error(&fvp(&policy32, &params32, DType::F32), &fvp(&policy64, &params64, DType::F64));
     assert!(err < 1e-5, "F32 relative error {err}");
 }
 
@@ -142,45 +107,28 @@ fn kl_is_zero_with_zero_gradient_at_theta_old() {
     let params = Params::new(policy.named_vars());
     let obs = matrix(&random(25 * 6, &mut rng), 25, 6, DType::F64).unwrap();
     let old: Dist = policy.dist(&obs).unwrap().detach();
-    let kl = old
-        .kl(&policy.dist(&obs).unwrap())
-        .unwrap()
-        .mean_all()
-        .unwrap();
+    let kl = old.kl(&policy.dist(&obs).unwrap()).unwrap().mean_all().unwrap();
     assert!(kl.to_scalar::<f64>().unwrap().abs() < 1e-15);
     let grad = params.flat_grad(&kl.backward().unwrap()).unwrap();
-    assert!(
-        grad.iter().all(|g| g.abs() < 1e-14),
-        "max |grad| {}",
-        grad.iter().fold(0.0f64, |m, g| m.max(g.abs()))
-    );
+    assert!(grad.iter().all(|g| g.abs() < 1e-14), "max |grad| {}", grad.iter().fold(0.0f64, |m, g| m.max(g.abs())));
 }
 
 /// KL against the closed form for two 1-D Gaussians.
 #[test]
 fn kl_and_log_prob_match_closed_forms() {
     let t = |v: &[f64]| Tensor::from_slice(v, (1, v.len()), &candle_core::Device::Cpu).unwrap();
-    let p = Dist {
-        mean: t(&[0.3, -1.0]),
-        log_std: t(&[0.1, -0.5]),
-    };
-    let q = Dist {
-        mean: t(&[-0.2, 0.5]),
-        log_std: t(&[-0.3, 0.2]),
-    };
-    let closed = |m1: f64, s1: f64, m2: f64, s2: f64| {
-        (s2 / s1).ln() + (s1 * s1 + (m1 - m2).powi(2)) / (2.0 * s2 * s2) - 0.5
-    };
-    let expected = closed(0.3, 0.1f64.exp(), -0.2, (-0.3f64).exp())
-        + closed(-1.0, (-0.5f64).exp(), 0.5, 0.2f64.exp());
+    let p = Dist { mean: t(&[0.3, -1.0]), log_std: t(&[0.1, -0.5]) };
+    let q = Dist { mean: t(&[-0.2, 0.5]), log_std: t(&[-0.3, 0.2]) };
+    let closed =
+        |m1: f64, s1: f64, m2: f64, s2: f64| (s2 / s1).ln() + (s1 * s1 + (m1 - m2).powi(2)) / (2.0 * s2 * s2) - 0.5;
+    let expected = closed(0.3, 0.1f64.exp(), -0.2, (-0.3f64).exp()) + closed(-1.0, (-0.5f64).exp(), 0.5, 0.2f64.exp());
     let kl = to_f64(&p.kl(&q).unwrap()).unwrap()[0];
     assert!((kl - expected).abs() < 1e-12, "{kl} vs {expected}");
 
     let a = t(&[0.0, 0.0]);
     let logp = to_f64(&p.log_prob(&a).unwrap()).unwrap()[0];
-    let normal = |x: f64, m: f64, s: f64| {
-        -0.5 * ((x - m) / s).powi(2) - s.ln() - 0.5 * (2.0 * std::f64::consts::PI).ln()
-    };
+    let normal =
+        |x: f64, m: f64, s: f64| -0.5 * ((x - m) / s).powi(2) - s.ln() - 0.5 * (2.0 * std::f64::consts::PI).ln();
     let expected = normal(0.0, 0.3, 0.1f64.exp()) + normal(0.0, -1.0, (-0.5f64).exp());
     assert!((logp - expected).abs() < 1e-12);
 }
@@ -194,25 +142,15 @@ fn conjugate_gradient_solves_a_random_spd_system() {
     let mut a = vec![0.0; n * n];
     for i in 0..n {
         for j in 0..n {
-            a[i * n + j] = (0..n)
-                .map(|k| b_mat[k * n + i] * b_mat[k * n + j])
-                .sum::<f64>()
-                + if i == j { 1.0 } else { 0.0 };
+            a[i * n + j] =
+                (0..n).map(|k| b_mat[k * n + i] * b_mat[k * n + j]).sum::<f64>() + if i == j { 1.0 } else { 0.0 };
         }
     }
     let x_true = random(n, &mut rng);
-    let mul = |v: &[f64]| -> Vec<f64> {
-        (0..n)
-            .map(|i| (0..n).map(|j| a[i * n + j] * v[j]).sum())
-            .collect()
-    };
+    let mul = |v: &[f64]| -> Vec<f64> { (0..n).map(|i| (0..n).map(|j| a[i * n + j] * v[j]).sum()).collect() };
     let rhs = mul(&x_true);
     let x = conjugate_gradient(|v| Ok(mul(v)), &rhs, 200, 1e-20).unwrap();
-    assert!(
-        relative_error(&x, &x_true) < 1e-8,
-        "{}",
-        relative_error(&x, &x_true)
-    );
+    assert!(relative_error(&x, &x_true) < 1e-8, "{}", relative_error(&x, &x_true));
 }
 
 #[test]
@@ -232,28 +170,12 @@ fn line_search_rejects_steps_that_break_the_kl_bound() {
     assert_eq!(tried[9], 0.5f64.powi(9));
 
     // Within the bound but no improvement: also rejected. A NaN surrogate too.
-    assert!(
-        line_search(&theta_old, &step, 5.0, 1.0, 10, |_| Ok((4.0, 0.0)))
-            .unwrap()
-            .is_none()
-    );
-    assert!(
-        line_search(&theta_old, &step, 0.0, 1.0, 10, |_| Ok((f64::NAN, 0.0)))
-            .unwrap()
-            .is_none()
-    );
+    assert!(line_search(&theta_old, &step, 5.0, 1.0, 10, |_| Ok((4.0, 0.0))).unwrap().is_none());
+    assert!(line_search(&theta_old, &step, 0.0, 1.0, 10, |_| Ok((f64::NAN, 0.0))).unwrap().is_none());
 
     // The first fraction that satisfies both is taken: here KL = frac², bound 1.5·0.1.
-    let zoo::rl::trpo::Accepted {
-        fraction: frac,
-        theta,
-        kl,
-        ..
-    } = line_search(&theta_old, &step, 0.0, 0.1, 10, |t| {
-        Ok((1.0, (t[0] - 1.0).powi(2)))
-    })
-    .unwrap()
-    .unwrap();
+    let zoo::rl::trpo::Accepted { fraction: frac, theta, kl, .. } =
+        line_search(&theta_old, &step, 0.0, 0.1, 10, |t| Ok((1.0, (t[0] - 1.0).powi(2)))).unwrap().unwrap();
     assert_eq!(frac, 0.25);
     assert_eq!(theta, vec![1.25, 2.25]);
     assert_eq!(kl, 0.0625);
@@ -268,8 +190,7 @@ fn trpo_step_keeps_the_policy_when_it_cannot_improve() {
     let obs = matrix(&random(50 * 3, &mut rng), 50, 3, DType::F64).unwrap();
     let actions = matrix(&random(50 * 2, &mut rng), 50, 2, DType::F64).unwrap();
     let zero_adv = Tensor::zeros(50, DType::F64, &candle_core::Device::Cpu).unwrap();
-    let stats =
-        zoo::rl::trpo_step(&policy, &obs, &actions, &zero_adv, &Default::default()).unwrap();
+    let stats = zoo::rl::trpo_step(&policy, &obs, &actions, &zero_adv, &Default::default()).unwrap();
     assert_eq!(stats.step_fraction, None);
     assert_eq!(params.flatten().unwrap(), before);
 
@@ -285,8 +206,7 @@ fn trpo_step_keeps_the_policy_when_it_cannot_improve() {
 
 #[test]
 fn second_order_autodiff_is_enabled_for_the_tests() {
-    check_second_order_autodiff()
-        .expect("cargo test must run with CANDLE_GRAD_DO_NOT_DETACH=1 (.cargo/config.toml)");
+    check_second_order_autodiff().expect("cargo test must run with CANDLE_GRAD_DO_NOT_DETACH=1 (.cargo/config.toml)");
 }
 
 /// Run in a child process without CANDLE_GRAD_DO_NOT_DETACH: the FVP refuses to return a
@@ -299,29 +219,17 @@ fn fvp_reports_missing_second_order_autodiff() {
         let params = Params::new(policy.named_vars());
         let obs = matrix(&[0.1, 0.2, 0.3, 0.4], 2, 2, DType::F64).unwrap();
         let old = policy.dist(&obs).unwrap().detach();
-        let err = fisher_vector_product(&policy, &params, &obs, &old, &vec![1.0; params.len()])
-            .unwrap_err();
-        assert!(
-            err.to_string().contains("CANDLE_GRAD_DO_NOT_DETACH"),
-            "{err}"
-        );
+        let err = fisher_vector_product(&policy, &params, &obs, &old, &vec![1.0; params.len()]).unwrap_err();
+        assert!(err.to_string().contains("CANDLE_GRAD_DO_NOT_DETACH"), "{err}");
         return;
     }
     let out = std::process::Command::new(std::env::current_exe().unwrap())
-        .args([
-            "--exact",
-            "fvp_reports_missing_second_order_autodiff",
-            "--nocapture",
-        ])
+        .args(["--exact", "fvp_reports_missing_second_order_autodiff", "--nocapture"])
         .env("ZOO_FVP_CHILD", "1")
         .env_remove("CANDLE_GRAD_DO_NOT_DETACH")
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "child failed:\n{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "child failed:\n{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
     assert!(stdout.contains("1 passed"), "{stdout}");
 }

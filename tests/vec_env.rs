@@ -7,17 +7,11 @@ use zoo::envs::{Env, VecEnv, make, task_by_name};
 
 fn actions(rows: usize, act_dim: usize, bound: f64, seed: u64) -> Vec<f64> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    (0..rows * act_dim)
-        .map(|_| rng.random_range(-bound..bound))
-        .collect()
+    (0..rows * act_dim).map(|_| rng.random_range(-bound..bound)).collect()
 }
 
 /// Everything a rollout exposes, for one step of the whole batch.
-type Snapshot = (
-    Vec<f64>,
-    Vec<f64>,
-    Vec<(f64, bool, bool, Option<(f64, usize)>)>,
-);
+type Snapshot = (Vec<f64>, Vec<f64>, Vec<(f64, bool, bool, Option<(f64, usize)>)>);
 
 fn rollout(env: &str, n: usize, workers: usize, steps: usize) -> Vec<Snapshot> {
     let task = task_by_name(env).unwrap();
@@ -28,17 +22,12 @@ fn rollout(env: &str, n: usize, workers: usize, steps: usize) -> Vec<Snapshot> {
     let mut out = Vec::new();
     for batch in all.chunks(n * act_dim) {
         let steps = vec_env.step(batch).unwrap().to_vec();
-        let flags = steps
-            .iter()
-            .map(|s| (s.reward, s.terminated, s.truncated, s.episode))
-            .collect();
+        let flags = steps.iter().map(|s| (s.reward, s.terminated, s.truncated, s.episode)).collect();
         let done_final: Vec<f64> = steps
             .iter()
             .enumerate()
             .filter(|(_, s)| s.done())
-            .flat_map(|(i, _)| {
-                vec_env.final_obs()[i * task.spec().obs_dim..(i + 1) * task.spec().obs_dim].to_vec()
-            })
+            .flat_map(|(i, _)| vec_env.final_obs()[i * task.spec().obs_dim..(i + 1) * task.spec().obs_dim].to_vec())
             .collect();
         out.push((vec_env.obs().to_vec(), done_final, flags));
     }
@@ -53,14 +42,8 @@ fn rollouts_are_bit_identical_for_any_number_of_workers() {
             let many = rollout(env, 5, workers, 300);
             assert!(one == many, "{env}: {workers} workers diverge from 1");
         }
-        let episodes: usize = one
-            .iter()
-            .map(|(_, _, f)| f.iter().filter(|x| x.3.is_some()).count())
-            .sum();
-        assert!(
-            episodes > 5,
-            "{env}: the rollout should cross several auto-resets, saw {episodes}"
-        );
+        let episodes: usize = one.iter().map(|(_, _, f)| f.iter().filter(|x| x.3.is_some()).count()).sum();
+        assert!(episodes > 5, "{env}: the rollout should cross several auto-resets, saw {episodes}");
     }
 }
 
@@ -95,13 +78,8 @@ fn auto_reset_matches_independent_envs() {
             assert_eq!(vec_steps[i].terminated, step.terminated);
             assert_eq!(vec_steps[i].truncated, step.truncated);
             if step.done() {
-                assert_eq!(
-                    &vec_env.final_obs()[i * obs_dim..(i + 1) * obs_dim],
-                    env.obs()
-                );
-                let (ret, _len) = vec_steps[i]
-                    .episode
-                    .expect("a finished episode reports its return");
+                assert_eq!(&vec_env.final_obs()[i * obs_dim..(i + 1) * obs_dim], env.obs());
+                let (ret, _len) = vec_steps[i].episode.expect("a finished episode reports its return");
                 assert_eq!(ret, returns[i]);
                 returns[i] = 0.0;
                 env.reset(None);
@@ -112,10 +90,7 @@ fn auto_reset_matches_independent_envs() {
             assert_eq!(&vec_env.obs()[i * obs_dim..(i + 1) * obs_dim], env.obs());
         }
     }
-    assert!(
-        resets > 10,
-        "expected many falls with random actions, saw {resets}"
-    );
+    assert!(resets > 10, "expected many falls with random actions, saw {resets}");
 }
 
 #[test]

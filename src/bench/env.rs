@@ -30,14 +30,7 @@ pub struct EnvBench {
 fn random_actions(env: &MujocoEnv, rows: usize, seed: u64) -> Vec<f64> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (low, high) = (env.action_low(), env.action_high());
-    (0..rows)
-        .flat_map(|_| {
-            low.iter()
-                .zip(high)
-                .map(|(&l, &h)| rng.random_range(l..h))
-                .collect::<Vec<_>>()
-        })
-        .collect()
+    (0..rows).flat_map(|_| low.iter().zip(high).map(|(&l, &h)| rng.random_range(l..h)).collect::<Vec<_>>()).collect()
 }
 
 /// A reset made during a run: the step it followed and the state it reset to.
@@ -130,10 +123,7 @@ pub fn bench_env(
 
 /// Seconds a bare `mj_step` × frame-skip loop takes over a rollout's steps, on one thread: the
 /// same actions (clipped, as the env got them), from the rollout's first states.
-pub fn bare_physics_seconds(
-    task: &'static dyn Task,
-    rollout: &crate::rl::Rollout,
-) -> Result<f64, EnvError> {
+pub fn bare_physics_seconds(task: &'static dyn Task, rollout: &crate::rl::Rollout) -> Result<f64, EnvError> {
     let env = MujocoEnv::new(task)?;
     let spec = env.spec();
     let mut data = MjData::new(env.model().clone());

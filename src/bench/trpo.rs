@@ -37,12 +37,7 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-pub fn bench_trpo(
-    task: &'static dyn Task,
-    n_envs: usize,
-    workers: usize,
-    repeats: usize,
-) -> Result<TrpoBench> {
+pub fn bench_trpo(task: &'static dyn Task, n_envs: usize, workers: usize, repeats: usize) -> Result<TrpoBench> {
     let spec = task.spec();
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let config = AgentConfig::default();
@@ -58,8 +53,7 @@ pub fn bench_trpo(
         for _ in 0..repeats {
             let rollout = sampler.collect(&agent.policy_weights()?, &agent.obs_norm, batch)?;
             let (obs, actions, adv) = trpo_inputs(&agent, &rollout)?;
-            let (r, t) =
-                time(|| trpo_step(&agent.policy, &obs, &actions, &adv, &agent.config.trpo));
+            let (r, t) = time(|| trpo_step(&agent.policy, &obs, &actions, &adv, &agent.config.trpo));
             r?;
             trpo_times[slot].push(t);
             let (r, t) = time(|| agent.update(&rollout, &rollout.rewards, &mut rng));
@@ -104,28 +98,12 @@ pub fn bench_trpo(
 fn trpo_inputs(
     agent: &Agent,
     rollout: &Rollout,
-) -> Result<(
-    candle_core::Tensor,
-    candle_core::Tensor,
-    candle_core::Tensor,
-)> {
+) -> Result<(candle_core::Tensor, candle_core::Tensor, candle_core::Tensor)> {
     let n = rollout.len();
-    let obs = matrix(
-        &agent.obs_norm.normalize(&rollout.obs),
-        n,
-        rollout.obs_dim,
-        agent.dtype,
-    )?;
+    let obs = matrix(&agent.obs_norm.normalize(&rollout.obs), n, rollout.obs_dim, agent.dtype)?;
     let actions = matrix(&rollout.actions, n, rollout.act_dim, agent.dtype)?;
     let mean = rollout.rewards.iter().sum::<f64>() / n as f64;
-    let std = (rollout
-        .rewards
-        .iter()
-        .map(|r| (r - mean).powi(2))
-        .sum::<f64>()
-        / n as f64)
-        .sqrt()
-        .max(1e-8);
+    let std = (rollout.rewards.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n as f64).sqrt().max(1e-8);
     let adv: Vec<f64> = rollout.rewards.iter().map(|r| (r - mean) / std).collect();
     Ok((obs, actions, crate::nn::vector(&adv, agent.dtype)?))
 }

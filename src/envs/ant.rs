@@ -38,12 +38,7 @@ impl Task for Ant {
         obs.clear();
         obs.extend_from_slice(&data.qpos()[2..]);
         obs.extend_from_slice(data.qvel());
-        obs.extend(
-            data.cfrc_ext()[1..]
-                .as_flattened()
-                .iter()
-                .map(|&f| clip(f, -1.0, 1.0)),
-        );
+        obs.extend(data.cfrc_ext()[1..].as_flattened().iter().map(|&f| clip(f, -1.0, 1.0)));
     }
 
     fn is_healthy(&self, data: &Data) -> bool {
@@ -57,10 +52,7 @@ impl Task for Ant {
         let survive = if step.healthy { 1.0 } else { 0.0 };
         let ctrl = control_cost(0.5, step.action);
         // Every body, the world included, with each force component clipped to [-1, 1].
-        let contact = 5e-4
-            * sum_mapped(step.data.cfrc_ext().as_flattened(), |f| {
-                clip(f, -1.0, 1.0).powi(2)
-            });
+        let contact = 5e-4 * sum_mapped(step.data.cfrc_ext().as_flattened(), |f| clip(f, -1.0, 1.0).powi(2));
         spatial::position_info(step, info);
         info.push("reward_forward", forward);
         info.push("reward_ctrl", -ctrl);

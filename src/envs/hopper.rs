@@ -37,10 +37,7 @@ impl Task for Hopper {
         let (qpos, qvel) = (data.qpos(), data.qvel());
         let (z, angle) = (qpos[1], qpos[2]);
         // state_vector()[2:]: every qpos but x and z, then every raw (unclipped) qvel.
-        let state_ok = qpos[2..]
-            .iter()
-            .chain(qvel)
-            .all(|&s| -100.0 < s && s < 100.0);
+        let state_ok = qpos[2..].iter().chain(qvel).all(|&s| -100.0 < s && s < 100.0);
         state_ok && 0.7 < z && z < f64::INFINITY && -0.2 < angle && angle < 0.2
     }
 

@@ -27,24 +27,11 @@ pub enum EnvError {
     #[error("unknown environment '{name}'; valid names are: {valid}")]
     UnknownEnv { name: String, valid: String },
     #[error("{env}: action has {got} elements, expected {expected}")]
-    ActionLength {
-        env: &'static str,
-        expected: usize,
-        got: usize,
-    },
+    ActionLength { env: &'static str, expected: usize, got: usize },
     #[error("{env}: action element {index} is {value}; actions must be finite numbers")]
-    ActionNotFinite {
-        env: &'static str,
-        index: usize,
-        value: f64,
-    },
+    ActionNotFinite { env: &'static str, index: usize, value: f64 },
     #[error("{env}: {what} has {got} elements, expected {expected}")]
-    StateLength {
-        env: &'static str,
-        what: &'static str,
-        expected: usize,
-        got: usize,
-    },
+    StateLength { env: &'static str, what: &'static str, expected: usize, got: usize },
     #[error("failed to compile the MJCF model of {env}: {message}")]
     Model { env: &'static str, message: String },
 }
@@ -87,11 +74,7 @@ impl Info {
 
     /// All values recorded under `key`, in order; empty if the env does not report it.
     pub fn get(&self, key: &str) -> Vec<f64> {
-        self.entries
-            .iter()
-            .filter(|(k, _)| *k == key)
-            .map(|&(_, v)| v)
-            .collect()
+        self.entries.iter().filter(|(k, _)| *k == key).map(|&(_, v)| v).collect()
     }
 
     pub fn keys(&self) -> Vec<&'static str> {
@@ -124,13 +107,7 @@ pub trait Env: Send {
 }
 
 /// The tasks, in the order they are listed to users.
-pub const ENV_IDS: [&str; 5] = [
-    "Hopper-v5",
-    "Walker2d-v5",
-    "HalfCheetah-v5",
-    "Ant-v5",
-    "Humanoid-v5",
-];
+pub const ENV_IDS: [&str; 5] = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5", "Ant-v5", "Humanoid-v5"];
 
 /// The task for a user-given name: `hopper`, `Hopper-v5` or `hopper-v5` (case-insensitive;
 /// `half_cheetah`, `half-cheetah` and `halfcheetah` all name HalfCheetah).

@@ -81,10 +81,7 @@ pub fn load_model(spec: &TaskSpec) -> Result<Arc<MjModel>, EnvError> {
     LOG_HOOK.call_once(|| unsafe { mujoco_rs::logging::install_logging_hook() });
     MjModel::from_xml_string(spec.mjcf)
         .map(Arc::new)
-        .map_err(|e| EnvError::Model {
-            env: spec.id,
-            message: e.to_string(),
-        })
+        .map_err(|e| EnvError::Model { env: spec.id, message: e.to_string() })
 }
 
 /// One MuJoCo task with Gymnasium v5 step semantics.
@@ -132,18 +129,12 @@ impl MujocoEnv {
         if nu != spec.act_dim {
             return Err(EnvError::Model {
                 env: spec.id,
-                message: format!(
-                    "model has {nu} actuators, the task expects {}",
-                    spec.act_dim
-                ),
+                message: format!("model has {nu} actuators, the task expects {}", spec.act_dim),
             });
         }
         // Gymnasium builds its action Box from ctrlrange cast to float32.
-        let (action_low, action_high) = model
-            .actuator_ctrlrange()
-            .iter()
-            .map(|r| (r[0] as f32 as f64, r[1] as f32 as f64))
-            .unzip();
+        let (action_low, action_high) =
+            model.actuator_ctrlrange().iter().map(|r| (r[0] as f32 as f64, r[1] as f32 as f64)).unzip();
         let init_qpos = model.qpos0().to_vec();
         let init_qvel = vec![0.0; model.ffi().nv as usize];
         let dt = model.opt().timestep * spec.frame_skip as f64;
@@ -168,11 +159,7 @@ impl MujocoEnv {
         if env.obs.len() != spec.obs_dim {
             return Err(EnvError::Model {
                 env: spec.id,
-                message: format!(
-                    "observation has {} elements, the task expects {}",
-                    env.obs.len(),
-                    spec.obs_dim
-                ),
+                message: format!("observation has {} elements, the task expects {}", env.obs.len(), spec.obs_dim),
             });
         }
         Ok(env)
@@ -206,17 +193,9 @@ impl MujocoEnv {
     /// Starts an episode from an exact state, as Gymnasium's `set_state` does after a reset:
     /// `mj_resetData`, then qpos/qvel, then `mj_forward`.
     pub fn reset_to_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<&[f64], EnvError> {
-        for (what, given, expected) in [
-            ("qpos", qpos, self.init_qpos.len()),
-            ("qvel", qvel, self.init_qvel.len()),
-        ] {
+        for (what, given, expected) in [("qpos", qpos, self.init_qpos.len()), ("qvel", qvel, self.init_qvel.len())] {
             if given.len() != expected {
-                return Err(EnvError::StateLength {
-                    env: self.spec.id,
-                    what,
-                    expected,
-                    got: given.len(),
-                });
+                return Err(EnvError::StateLength { env: self.spec.id, what, expected, got: given.len() });
             }
         }
         self.data.reset();
@@ -260,10 +239,7 @@ impl MujocoEnv {
         }
         self.data
             .set_state(&snap.mujoco_state, STATE_SPEC)
-            .map_err(|e| EnvError::Model {
-                env: self.spec.id,
-                message: e.to_string(),
-            })?;
+            .map_err(|e| EnvError::Model { env: self.spec.id, message: e.to_string() })?;
         self.obs.clone_from(&snap.obs);
         self.position = snap.position;
         self.elapsed = snap.elapsed;
@@ -275,18 +251,10 @@ impl MujocoEnv {
 
     fn check_action(&self, action: &[f64]) -> Result<(), EnvError> {
         if action.len() != self.spec.act_dim {
-            return Err(EnvError::ActionLength {
-                env: self.spec.id,
-                expected: self.spec.act_dim,
-                got: action.len(),
-            });
+            return Err(EnvError::ActionLength { env: self.spec.id, expected: self.spec.act_dim, got: action.len() });
         }
         if let Some((index, &value)) = action.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-            return Err(EnvError::ActionNotFinite {
-                env: self.spec.id,
-                index,
-                value,
-            });
+            return Err(EnvError::ActionNotFinite { env: self.spec.id, index, value });
         }
         Ok(())
     }
@@ -333,10 +301,8 @@ impl Env for MujocoEnv {
 
         let position_after = self.task.position(&self.model, &self.data);
         self.position = position_after;
-        let velocity = [
-            (position_after[0] - position_before[0]) / self.dt,
-            (position_after[1] - position_before[1]) / self.dt,
-        ];
+        let velocity =
+            [(position_after[0] - position_before[0]) / self.dt, (position_after[1] - position_before[1]) / self.dt];
         self.task.observe(&self.data, &mut self.obs);
         let healthy = self.task.is_healthy(&self.data);
         let transition = Transition {

@@ -24,8 +24,7 @@ pub fn sum(values: &[f64]) -> f64 {
                 *a += v;
             }
         }
-        let mut total =
-            ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+        let mut total = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
         for &v in &values[whole..] {
             total += v;
         }

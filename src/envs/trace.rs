@@ -52,17 +52,11 @@ pub struct Trace {
 #[derive(Debug, Error)]
 pub enum TraceError {
     #[error("cannot read trace {path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
+    Io { path: String, source: std::io::Error },
     #[error(
         "trace {path} is not a valid trace file ({source}); it must be one JSON object with the fields env, seed, frame_skip, dt, qpos0, qvel0, obs0, actions, obs, rewards, terminated, truncated"
     )]
-    Parse {
-        path: String,
-        source: serde_json::Error,
-    },
+    Parse { path: String, source: serde_json::Error },
     #[error("trace {path} is inconsistent: {message}")]
     Inconsistent { path: String, message: String },
     #[error("trace {path}: {source}")]
@@ -72,14 +66,8 @@ pub enum TraceError {
 impl Trace {
     pub fn load(path: &Path) -> Result<Self, TraceError> {
         let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| TraceError::Io {
-            path: shown.clone(),
-            source,
-        })?;
-        let trace: Trace = serde_json::from_str(&text).map_err(|source| TraceError::Parse {
-            path: shown,
-            source,
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|source| TraceError::Io { path: shown.clone(), source })?;
+        let trace: Trace = serde_json::from_str(&text).map_err(|source| TraceError::Parse { path: shown, source })?;
         Ok(trace)
     }
 
@@ -98,10 +86,7 @@ impl Trace {
         }
         for (key, values) in &self.info_keys_numeric {
             if values.len() != steps {
-                return Err(format!(
-                    "info key {key} has {} entries but actions has {steps}",
-                    values.len()
-                ));
+                return Err(format!("info key {key} has {} entries but actions has {steps}", values.len()));
             }
         }
         Ok(())
@@ -143,37 +128,19 @@ impl ReplayReport {
     /// One line per field, as `zoo env replay` prints it.
     pub fn lines(&self, tol: f64) -> Vec<String> {
         let verdict = |ok: bool| if ok { "ok" } else { "FAIL" };
-        let mut lines = vec![format!(
-            "{}: {} steps, tolerance {tol:e} (absolute)",
-            self.env, self.steps
-        )];
+        let mut lines = vec![format!("{}: {} steps, tolerance {tol:e} (absolute)", self.env, self.steps)];
         for f in &self.fields {
-            let at = f
-                .worst_step
-                .map(|s| format!(" at step {s}"))
-                .unwrap_or_default();
-            lines.push(format!(
-                "{:<24} max_abs_dev {:.3e}{at}  {}",
-                f.field,
-                f.max_abs,
-                verdict(f.max_abs <= tol)
-            ));
+            let at = f.worst_step.map(|s| format!(" at step {s}")).unwrap_or_default();
+            lines.push(format!("{:<24} max_abs_dev {:.3e}{at}  {}", f.field, f.max_abs, verdict(f.max_abs <= tol)));
         }
-        for (name, mismatches) in [
-            ("terminated", &self.terminated_mismatches),
-            ("truncated", &self.truncated_mismatches),
-        ] {
+        for (name, mismatches) in
+            [("terminated", &self.terminated_mismatches), ("truncated", &self.truncated_mismatches)]
+        {
             let detail = match mismatches.first() {
                 None => "agrees at every step".to_string(),
-                Some(first) => format!(
-                    "differs at {} steps, first at step {first}",
-                    mismatches.len()
-                ),
+                Some(first) => format!("differs at {} steps, first at step {first}", mismatches.len()),
             };
-            lines.push(format!(
-                "{name:<24} {detail}  {}",
-                verdict(mismatches.is_empty())
-            ));
+            lines.push(format!("{name:<24} {detail}  {}", verdict(mismatches.is_empty())));
         }
         for key in &self.skipped_info_keys {
             lines.push(format!("{key:<24} skipped (not reported by this env)"));
@@ -190,13 +157,7 @@ fn max_abs_deviation(ours: &[f64], reference: &[f64]) -> f64 {
     ours.iter()
         .zip(reference)
         .map(|(a, b)| if a == b { 0.0 } else { (a - b).abs() })
-        .fold(0.0, |m, d| {
-            if d.is_nan() || d > m {
-                if d.is_nan() { f64::INFINITY } else { d }
-            } else {
-                m
-            }
-        })
+        .fold(0.0, |m, d| if d.is_nan() || d > m { if d.is_nan() { f64::INFINITY } else { d } } else { m })
 }
 
 /// Tracks the worst deviation of one field over the steps.
@@ -208,11 +169,7 @@ struct Worst {
 
 impl Worst {
     fn new(field: impl Into<String>) -> Self {
-        Self {
-            field: field.into(),
-            max_abs: 0.0,
-            step: None,
-        }
+        Self { field: field.into(), max_abs: 0.0, step: None }
     }
 
     fn record(&mut self, step: usize, deviation: f64) {
@@ -223,11 +180,7 @@ impl Worst {
     }
 
     fn finish(self) -> FieldDeviation {
-        FieldDeviation {
-            field: self.field,
-            max_abs: self.max_abs,
-            worst_step: self.step,
-        }
+        FieldDeviation { field: self.field, max_abs: self.max_abs, worst_step: self.step }
     }
 }
 
@@ -237,27 +190,14 @@ pub fn replay(trace: &Trace) -> Result<ReplayReport, String> {
     let mut env = make(&trace.env).map_err(|e| e.to_string())?;
     let spec = *env.spec();
     if trace.frame_skip != spec.frame_skip {
-        return Err(format!(
-            "frame_skip is {} but {} uses {}",
-            trace.frame_skip, spec.id, spec.frame_skip
-        ));
+        return Err(format!("frame_skip is {} but {} uses {}", trace.frame_skip, spec.id, spec.frame_skip));
     }
 
     let dt_deviation = (env.dt() - trace.dt).abs();
-    let obs0 = env
-        .reset_to_state(&trace.qpos0, &trace.qvel0)
-        .map_err(|e| e.to_string())?;
+    let obs0 = env.reset_to_state(&trace.qpos0, &trace.qvel0).map_err(|e| e.to_string())?;
     let mut fields = vec![
-        FieldDeviation {
-            field: "dt".into(),
-            max_abs: dt_deviation,
-            worst_step: None,
-        },
-        FieldDeviation {
-            field: "obs0".into(),
-            max_abs: max_abs_deviation(obs0, &trace.obs0),
-            worst_step: None,
-        },
+        FieldDeviation { field: "dt".into(), max_abs: dt_deviation, worst_step: None },
+        FieldDeviation { field: "obs0".into(), max_abs: max_abs_deviation(obs0, &trace.obs0), worst_step: None },
     ];
 
     let mut obs = Worst::new("obs");
@@ -311,8 +251,5 @@ pub fn replay(trace: &Trace) -> Result<ReplayReport, String> {
 /// Loads and replays a trace file.
 pub fn replay_file(path: &Path) -> Result<ReplayReport, TraceError> {
     let trace = Trace::load(path)?;
-    replay(&trace).map_err(|message| TraceError::Inconsistent {
-        path: path.display().to_string(),
-        message,
-    })
+    replay(&trace).map_err(|message| TraceError::Inconsistent { path: path.display().to_string(), message })
 }

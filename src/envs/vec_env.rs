@@ -59,12 +59,8 @@ impl Chunk {
             };
             slot.episode_return += step.reward;
             slot.episode_length += 1;
-            let mut out = VecStep {
-                reward: step.reward,
-                terminated: step.terminated,
-                truncated: step.truncated,
-                episode: None,
-            };
+            let mut out =
+                VecStep { reward: step.reward, terminated: step.terminated, truncated: step.truncated, episode: None };
             if step.done() {
                 self.final_obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(slot.env.obs());
                 out.episode = Some((slot.episode_return, slot.episode_length));
@@ -139,12 +135,7 @@ pub struct VecEnv {
 impl VecEnv {
     /// `n` copies of `task` sharing one compiled model, stepped by `workers` threads: the
     /// calling thread and `workers - 1` helpers (1 steps them all on the calling thread).
-    pub fn new(
-        task: &'static dyn Task,
-        n: usize,
-        workers: usize,
-        seed: u64,
-    ) -> Result<Self, EnvError> {
+    pub fn new(task: &'static dyn Task, n: usize, workers: usize, seed: u64) -> Result<Self, EnvError> {
         assert!(n > 0, "a VecEnv needs at least one env");
         let spec = task.spec();
         let (act_dim, obs_dim) = (spec.act_dim, spec.obs_dim);
@@ -158,11 +149,7 @@ impl VecEnv {
             for i in next..next + len {
                 let mut env = MujocoEnv::with_model(task, model.clone())?;
                 env.reset(Some(seed.wrapping_add(i as u64)));
-                slots.push(Slot {
-                    env,
-                    episode_return: 0.0,
-                    episode_length: 0,
-                });
+                slots.push(Slot { env, episode_return: 0.0, episode_length: 0 });
             }
             next += len;
             chunks.push(Mutex::new(Chunk {
@@ -240,11 +227,7 @@ impl VecEnv {
         (0..self.shared.chunks.len())
             .flat_map(|k| {
                 let chunk = self.shared.chunk(k);
-                chunk
-                    .slots
-                    .iter()
-                    .map(|s| (s.env.snapshot(), s.episode_return, s.episode_length))
-                    .collect::<Vec<_>>()
+                chunk.slots.iter().map(|s| (s.env.snapshot(), s.episode_return, s.episode_length)).collect::<Vec<_>>()
             })
             .collect()
     }
@@ -276,28 +259,18 @@ impl VecEnv {
     pub fn step(&mut self, actions: &[f64]) -> Result<&[VecStep], EnvError> {
         let (n, act_dim) = (self.num_envs, self.spec.act_dim);
         if actions.len() != n * act_dim {
-            return Err(EnvError::ActionLength {
-                env: self.spec.id,
-                expected: n * act_dim,
-                got: actions.len(),
-            });
+            return Err(EnvError::ActionLength { env: self.spec.id, expected: n * act_dim, got: actions.len() });
         }
         // Checked before any env moves, so that a bad row leaves every env where it was.
         if let Some((index, &value)) = actions.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-            return Err(EnvError::ActionNotFinite {
-                env: self.spec.id,
-                index,
-                value,
-            });
+            return Err(EnvError::ActionNotFinite { env: self.spec.id, index, value });
         }
         let shared = &*self.shared;
         let mut offset = 0;
         for k in 0..shared.chunks.len() {
             let mut chunk = shared.chunk(k);
             let len = chunk.actions.len();
-            chunk
-                .actions
-                .copy_from_slice(&actions[offset..offset + len]);
+            chunk.actions.copy_from_slice(&actions[offset..offset + len]);
             offset += len;
         }
         let target = shared.finished.load(Ordering::Acquire) + self.helpers.len() as u64;
@@ -320,8 +293,7 @@ impl VecEnv {
             let mut chunk = self.shared.chunk(k);
             let len = chunk.slots.len();
             for (i, slot) in chunk.slots.iter().enumerate() {
-                self.obs[(row + i) * obs_dim..(row + i + 1) * obs_dim]
-                    .copy_from_slice(slot.env.obs());
+                self.obs[(row + i) * obs_dim..(row + i + 1) * obs_dim].copy_from_slice(slot.env.obs());
             }
             self.final_obs[row * obs_dim..(row + len) * obs_dim].copy_from_slice(&chunk.final_obs);
             self.steps[row..row + len].copy_from_slice(&chunk.steps);

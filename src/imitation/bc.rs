@@ -29,23 +29,13 @@ pub fn train_bc(
     out: &Path,
 ) -> Result<PathBuf> {
     let spec = task.spec();
-    anyhow::ensure!(
-        demos.env == spec.id,
-        "the demonstrations are of {}, not {}",
-        demos.env,
-        spec.id
-    );
+    anyhow::ensure!(demos.env == spec.id, "the demonstrations are of {}, not {}", demos.env, spec.id);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let config = preset.imitation_config(super::trainer::Algo::Bgail).agent;
     let mut agent = Agent::new(spec.obs_dim, spec.act_dim, config, DType::F32, &mut rng)?;
     agent.obs_norm.update(&demos.obs);
     let n = demos.len();
-    let obs = matrix(
-        &agent.obs_norm.normalize(&demos.obs),
-        n,
-        spec.obs_dim,
-        DType::F32,
-    )?;
+    let obs = matrix(&agent.obs_norm.normalize(&demos.obs), n, spec.obs_dim, DType::F32)?;
     let actions = matrix(&demos.actions, n, spec.act_dim, DType::F32)?;
     let params = Params::new(agent.policy.named_vars());
     let mut adam = crate::nn::Adam::new(params.len(), LR);
@@ -55,9 +45,7 @@ pub fn train_bc(
         for chunk in order.chunks(MINIBATCH) {
             let idx = candle_core::Tensor::new(chunk, &crate::nn::DEVICE)?;
             let dist = agent.policy.dist(&obs.index_select(&idx, 0)?)?;
-            let loss = (dist.mean - actions.index_select(&idx, 0)?)?
-                .sqr()?
-                .mean_all()?;
+            let loss = (dist.mean - actions.index_select(&idx, 0)?)?.sqr()?.mean_all()?;
             let grad = params.flat_grad(&loss.backward()?)?;
             let mut theta = params.flatten()?;
             adam.descend(&mut theta, &grad);

@@ -45,10 +45,7 @@ impl Demonstrations {
     /// The first `n` trajectories.
     pub fn first_trajectories(&self, n: usize) -> Result<Self> {
         if n == 0 || n > self.episode_lengths.len() {
-            bail!(
-                "asked for {n} trajectories; the demonstrations hold {}",
-                self.episode_lengths.len()
-            );
+            bail!("asked for {n} trajectories; the demonstrations hold {}", self.episode_lengths.len());
         }
         let pairs: usize = self.episode_lengths[..n].iter().sum();
         Ok(Self {
@@ -100,14 +97,9 @@ impl Demonstrations {
             let (mut ret, mut len) = (0.0, 0);
             loop {
                 let obs = env.obs().to_vec();
-                let action = actor
-                    .act(&obs, stochastic.then_some(&mut rng))
-                    .map_err(anyhow::Error::msg)?;
-                let clipped: Vec<f64> = action
-                    .iter()
-                    .zip(low.iter().zip(&high))
-                    .map(|(a, (l, h))| a.clamp(*l, *h))
-                    .collect();
+                let action = actor.act(&obs, stochastic.then_some(&mut rng)).map_err(anyhow::Error::msg)?;
+                let clipped: Vec<f64> =
+                    action.iter().zip(low.iter().zip(&high)).map(|(a, (l, h))| a.clamp(*l, *h)).collect();
                 let step = env.step(&clipped)?;
                 demos.obs.extend_from_slice(&obs);
                 demos.actions.extend_from_slice(&clipped);
@@ -131,10 +123,7 @@ impl Demonstrations {
         let n = self.len();
         file.insert("obs", vec![n, self.obs_dim], self.obs.clone());
         file.insert("actions", vec![n, self.act_dim], self.actions.clone());
-        file.insert_vec(
-            "episode_lengths",
-            self.episode_lengths.iter().map(|&l| l as f64).collect(),
-        );
+        file.insert_vec("episode_lengths", self.episode_lengths.iter().map(|&l| l as f64).collect());
         file.insert_vec("episode_returns", self.episode_returns.clone());
         file.save(path)?;
         Ok(())
@@ -144,15 +133,10 @@ impl Demonstrations {
     pub fn load(path: &Path) -> Result<Self> {
         let shown = path.display().to_string();
         if path.extension().is_some_and(|e| e == "npz") {
-            bail!(
-                "{shown}: .npz import is not supported yet; convert it to zoo's safetensors demos"
-            );
+            bail!("{shown}: .npz import is not supported yet; convert it to zoo's safetensors demos");
         }
         let file = Checkpoint::load_as(path, FORMAT)?;
-        let env = file
-            .meta("env")
-            .context("demonstrations without env")?
-            .to_string();
+        let env = file.meta("env").context("demonstrations without env")?.to_string();
         let task = crate::envs::task_by_name(&env)?;
         let spec = task.spec();
         let lengths: Vec<usize> = file
@@ -170,9 +154,7 @@ impl Demonstrations {
             act_dim: spec.act_dim,
             obs: file.tensor("obs", n * spec.obs_dim, &shown)?.to_vec(),
             actions: file.tensor("actions", n * spec.act_dim, &shown)?.to_vec(),
-            episode_returns: file
-                .tensor("episode_returns", lengths.len(), &shown)?
-                .to_vec(),
+            episode_returns: file.tensor("episode_returns", lengths.len(), &shown)?.to_vec(),
             episode_lengths: lengths,
         };
         Ok(demos)

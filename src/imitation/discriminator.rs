@@ -117,41 +117,15 @@ fn softplus(x: &Tensor) -> Result<Tensor> {
 /// log Σ exp over the last axis.
 fn logsumexp(x: &Tensor) -> Result<Tensor> {
     let max = x.max_keepdim(D::Minus1)?.detach();
-    x.broadcast_sub(&max)?
-        .exp()?
-        .sum_keepdim(D::Minus1)?
-        .log()?
-        .add(&max)?
-        .squeeze(D::Minus1)
+    x.broadcast_sub(&max)?.exp()?.sum_keepdim(D::Minus1)?.log()?.add(&max)?.squeeze(D::Minus1)
 }
 
 impl Discriminator {
-    pub fn new(
-        obs_dim: usize,
-        act_dim: usize,
-        config: DiscConfig,
-        dtype: DType,
-        rng: &mut impl Rng,
-    ) -> Result<Self> {
+    pub fn new(obs_dim: usize, act_dim: usize, config: DiscConfig, dtype: DType, rng: &mut impl Rng) -> Result<Self> {
         // The authors initialise the logit layer at scale √2.
-        let nets = StackedMlp::new(
-            config.particles,
-            obs_dim + act_dim,
-            &config.hidden,
-            1,
-            2f64.sqrt(),
-            dtype,
-            rng,
-        )?;
+        let nets = StackedMlp::new(config.particles, obs_dim + act_dim, &config.hidden, 1, 2f64.sqrt(), dtype, rng)?;
         let svgd = Svgd::new(config.particles, nets.particle_len(), config.lr);
-        Ok(Self {
-            config,
-            nets,
-            norm: RunningNorm::new(obs_dim + act_dim),
-            svgd,
-            obs_dim,
-            act_dim,
-        })
+        Ok(Self { config, nets, norm: RunningNorm::new(obs_dim + act_dim), svgd, obs_dim, act_dim })
     }
 
     pub fn k(&self) -> usize {
@@ -199,12 +173,7 @@ impl Discriminator {
             std[i] = (row.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / k as f64).sqrt();
             particles[i * k..(i + 1) * k].copy_from_slice(&row);
         }
-        Ok(PredictiveCost {
-            cost,
-            particles,
-            std,
-            k,
-        })
+        Ok(PredictiveCost { cost, particles, std, k })
     }
 
     /// Each particle's log-likelihood of the labels (agent pairs are the agent's, expert pairs
@@ -218,33 +187,20 @@ impl Discriminator {
         let sum_over = |ll: &Tensor, pairs: &Pairs| -> Result<Tensor> {
             match self.config.likelihood {
                 Likelihood::Surrogate => ll.sum(D::Minus1),
-                Likelihood::LogSumExp => logsumexp(&ll.matmul(&segment_matrix(
-                    pairs.segments,
-                    ll.dim(1)?,
-                    ll.dtype(),
-                )?)?),
+                Likelihood::LogSumExp => {
+                    logsumexp(&ll.matmul(&segment_matrix(pairs.segments, ll.dim(1)?, ll.dtype())?)?)
+                }
             }
         };
         let all = Tensor::cat(&[&la, &le], 1)?;
         // Bernoulli entropy from logits: (1 − σ(l))·l + softplus(−l), with 1 − σ(l) = e^−softplus(l).
-        let entropy =
-            (softplus(&all)?.neg()?.exp()?.mul(&all)? + softplus(&all.neg()?)?)?.mean(D::Minus1)?;
-        let objective = ((sum_over(&ll_agent, agent)? + sum_over(&ll_expert, expert)?)?
-            + (entropy * self.config.entropy_bonus)?)?;
+        let entropy = (softplus(&all)?.neg()?.exp()?.mul(&all)? + softplus(&all.neg()?)?)?.mean(D::Minus1)?;
+        let objective =
+            ((sum_over(&ll_agent, agent)? + sum_over(&ll_expert, expert)?)? + (entropy * self.config.entropy_bonus)?)?;
 
         let (na, ne) = (la.dim(1)? as f64, le.dim(1)? as f64);
-        let bce = (ll_agent
-            .sum_all()?
-            .neg()?
-            .to_dtype(DType::F64)?
-            .to_scalar::<f64>()?
-            / na
-            + ll_expert
-                .sum_all()?
-                .neg()?
-                .to_dtype(DType::F64)?
-                .to_scalar::<f64>()?
-                / ne)
+        let bce = (ll_agent.sum_all()?.neg()?.to_dtype(DType::F64)?.to_scalar::<f64>()? / na
+            + ll_expert.sum_all()?.neg()?.to_dtype(DType::F64)?.to_scalar::<f64>()? / ne)
             / (2.0 * self.k() as f64);
         let mean_prob = |ll: &Tensor| -> Result<f64> { Ok(to_f64(&ll.exp()?.mean_all()?)?[0]) };
         let stats = DiscStats {
@@ -257,22 +213,14 @@ impl Discriminator {
     }
 
     /// ∇ log p(φ_k | data) for each particle: the likelihood's gradient plus the prior's.
-    pub fn grad_log_posterior(
-        &self,
-        agent: &Pairs,
-        expert: &Pairs,
-    ) -> Result<(Vec<Vec<f64>>, DiscStats)> {
+    pub fn grad_log_posterior(&self, agent: &Pairs, expert: &Pairs) -> Result<(Vec<Vec<f64>>, DiscStats)> {
         let (objective, stats) = self.objective(agent, expert)?;
         // The particles' objectives are independent, so one backward pass of their sum gives
         // each particle its own gradient.
-        let mut grads = self
-            .nets
-            .particle_grads(&objective.sum_all()?.backward()?)?;
+        let mut grads = self.nets.particle_grads(&objective.sum_all()?.backward()?)?;
         if let Some(sigma) = self.config.prior_std {
             for (g, p) in grads.iter_mut().zip(self.nets.particles()?) {
-                g.iter_mut()
-                    .zip(p)
-                    .for_each(|(g, p)| *g -= p / (sigma * sigma));
+                g.iter_mut().zip(p).for_each(|(g, p)| *g -= p / (sigma * sigma));
             }
         }
         Ok((grads, stats))

@@ -10,11 +10,7 @@ pub fn pairwise_sq_dists(particles: &[Vec<f64>]) -> Vec<f64> {
     let mut d = vec![0.0; k * k];
     for i in 0..k {
         for j in i + 1..k {
-            let s: f64 = particles[i]
-                .iter()
-                .zip(&particles[j])
-                .map(|(a, b)| (a - b) * (a - b))
-                .sum();
+            let s: f64 = particles[i].iter().zip(&particles[j]).map(|(a, b)| (a - b) * (a - b)).sum();
             d[i * k + j] = s;
             d[j * k + i] = s;
         }
@@ -32,16 +28,8 @@ pub fn median_bandwidth(sq_dists: &[f64], k: usize) -> f64 {
     let mut sorted = sq_dists.to_vec();
     sorted.sort_by(|a, b| a.partial_cmp(b).expect("distances are finite"));
     let n = sorted.len();
-    let median = if n % 2 == 1 {
-        sorted[n / 2]
-    } else {
-        0.5 * (sorted[n / 2 - 1] + sorted[n / 2])
-    };
-    if median > 0.0 {
-        (0.5 * median / ((k + 1) as f64).ln()).sqrt()
-    } else {
-        1.0
-    }
+    let median = if n % 2 == 1 { sorted[n / 2] } else { 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]) };
+    if median > 0.0 { (0.5 * median / ((k + 1) as f64).ln()).sqrt() } else { 1.0 }
 }
 
 /// The SVGD direction for each particle (eq. 24):
@@ -61,8 +49,7 @@ pub fn svgd_direction(particles: &[Vec<f64>], grad_log_p: &[Vec<f64>]) -> (Vec<V
         for j in 0..k {
             let kij = kernel[j * k + i];
             for d in 0..dim {
-                phi[i][d] +=
-                    kij * grad_log_p[j][d] + kij * (particles[i][d] - particles[j][d]) / (h * h);
+                phi[i][d] += kij * grad_log_p[j][d] + kij * (particles[i][d] - particles[j][d]) / (h * h);
             }
         }
         phi[i].iter_mut().for_each(|v| *v /= k as f64);
@@ -78,9 +65,7 @@ pub struct Svgd {
 
 impl Svgd {
     pub fn new(k: usize, dim: usize, lr: f64) -> Self {
-        Self {
-            adams: (0..k).map(|_| Adam::new(dim, lr)).collect(),
-        }
+        Self { adams: (0..k).map(|_| Adam::new(dim, lr)).collect() }
     }
 
     /// Moves every particle one step along its SVGD direction; returns the bandwidth.

@@ -94,16 +94,11 @@ impl ExpertData {
             for i in range.step_by(subsample.max(1)) {
                 traj.push(obs.len() / demos.obs_dim);
                 obs.extend_from_slice(&demos.obs[i * demos.obs_dim..(i + 1) * demos.obs_dim]);
-                actions
-                    .extend_from_slice(&demos.actions[i * demos.act_dim..(i + 1) * demos.act_dim]);
+                actions.extend_from_slice(&demos.actions[i * demos.act_dim..(i + 1) * demos.act_dim]);
             }
             trajectories.push(traj);
         }
-        Self {
-            obs,
-            actions,
-            trajectories,
-        }
+        Self { obs, actions, trajectories }
     }
 
     /// About `n` expert pairs for one discriminator step: uniformly drawn pairs for the
@@ -120,12 +115,7 @@ impl ExpertData {
         let picked: Vec<Vec<usize>> = match likelihood {
             Likelihood::Surrogate => {
                 let all: Vec<usize> = self.trajectories.iter().flatten().copied().collect();
-                vec![
-                    sample(rng, all.len(), n.min(all.len()))
-                        .into_iter()
-                        .map(|i| all[i])
-                        .collect(),
-                ]
+                vec![sample(rng, all.len(), n.min(all.len())).into_iter().map(|i| all[i]).collect()]
             }
             Likelihood::LogSumExp => {
                 let order = sample(rng, self.trajectories.len(), self.trajectories.len());
@@ -154,9 +144,19 @@ impl ExpertData {
     }
 }
 
+/// Wall seconds of each phase of an iteration.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PhaseTimes {
+    pub rollout: f64,
+    pub cost: f64,
+    pub policy: f64,
+    pub discriminator: f64,
+}
+
 /// What one iteration measured.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct IterationStats {
+    pub times: PhaseTimes,
     pub mean_return: f64,
     pub episodes: usize,
     pub disc: DiscStats,
@@ -178,6 +178,7 @@ pub struct Trainer {
     pub env_steps: usize,
     pub wall_s: f64,
     seed: u64,
+    last_rollout: Option<Rollout>,
 }
 
 impl Trainer {
@@ -201,20 +202,8 @@ impl Trainer {
             bail!("the demonstrations hold no pairs");
         }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let agent = Agent::new(
-            spec.obs_dim,
-            spec.act_dim,
-            config.agent.clone(),
-            DType::F32,
-            &mut rng,
-        )?;
-        let disc = Discriminator::new(
-            spec.obs_dim,
-            spec.act_dim,
-            config.disc.clone(),
-            DType::F32,
-            &mut rng,
-        )?;
+        let agent = Agent::new(spec.obs_dim, spec.act_dim, config.agent.clone(), DType::F32, &mut rng)?;
+        let disc = Discriminator::new(spec.obs_dim, spec.act_dim, config.disc.clone(), DType::F32, &mut rng)?;
         let sampler = Sampler::new(task, config.n_envs, workers, seed)?;
         let expert = ExpertData::new(demos, config.expert_subsample);
         Ok(Self {
@@ -229,63 +218,59 @@ impl Trainer {
             env_steps: 0,
             wall_s: 0.0,
             seed,
+            last_rollout: None,
         })
     }
 
     /// One iteration of Algorithm 1.
     pub fn iterate(&mut self) -> Result<IterationStats> {
         let spec = self.task.spec();
-        let rollout: Rollout = self.sampler.collect(
-            &self.agent.policy_weights()?,
-            &self.agent.obs_norm,
-            self.config.batch,
-        )?;
+        let clock = Instant::now();
+        let mut times = PhaseTimes::default();
+        let rollout: Rollout =
+            self.sampler.collect(&self.agent.policy_weights()?, &self.agent.obs_norm, self.config.batch)?;
+        times.rollout = clock.elapsed().as_secs_f64();
 
         // Line 4: the policy step on the predictive cost of the current particles.
         let cost = self.disc.predictive_cost(&rollout.obs, &rollout.actions)?;
+        times.cost = clock.elapsed().as_secs_f64() - times.rollout;
         let update = self.agent.update(&rollout, &cost.reward(), &mut self.rng)?;
+        times.policy = clock.elapsed().as_secs_f64() - times.rollout - times.cost;
 
         // Lines 6–11: SVGD steps of the particles on this iteration's agent pairs.
         let n = rollout.len();
         let segments = rollout.segments();
-        let agent_pairs = Pairs {
-            obs: &rollout.obs,
-            actions: &rollout.actions,
-            segments: &segments,
-        };
+        let agent_pairs = Pairs { obs: &rollout.obs, actions: &rollout.actions, segments: &segments };
         let mut disc = DiscStats::default();
         for step in 0..self.config.disc.updates {
-            let (eo, ea, es) = self.expert.draw(
-                n,
-                self.config.disc.likelihood,
-                spec.obs_dim,
-                spec.act_dim,
-                &mut self.rng,
-            );
+            let (eo, ea, es) =
+                self.expert.draw(n, self.config.disc.likelihood, spec.obs_dim, spec.act_dim, &mut self.rng);
             if step == 0 {
                 self.disc.update_norm(&rollout.obs, &rollout.actions);
                 self.disc.update_norm(&eo, &ea);
             }
-            disc = self.disc.svgd_step(
-                &agent_pairs,
-                &Pairs {
-                    obs: &eo,
-                    actions: &ea,
-                    segments: &es,
-                },
-            )?;
+            disc = self.disc.svgd_step(&agent_pairs, &Pairs { obs: &eo, actions: &ea, segments: &es })?;
         }
 
+        times.discriminator = clock.elapsed().as_secs_f64() - times.rollout - times.cost - times.policy;
         self.iteration += 1;
         self.env_steps += n;
-        Ok(IterationStats {
+        let stats = IterationStats {
+            times,
             mean_return: rollout.mean_episode_return().unwrap_or(f64::NAN),
             episodes: rollout.episodes.len(),
             disc,
             kl: update.trpo.kl,
             entropy: update.trpo.entropy,
             cost_disagreement: cost.mean_std(),
-        })
+        };
+        self.last_rollout = Some(rollout);
+        Ok(stats)
+    }
+
+    /// The rollout of the latest iteration.
+    pub fn last_rollout(&self) -> Option<&Rollout> {
+        self.last_rollout.as_ref()
     }
 
     /// Everything needed to continue exactly where this run stands.
@@ -304,25 +289,13 @@ impl Trainer {
             ckpt.insert_vec(format!("disc_adam.{k}.t"), vec![adam.t as f64]);
         }
         for (i, (snap, ret, len)) in self.sampler.vec_env.snapshots().iter().enumerate() {
-            ckpt.insert_vec(
-                format!("sampler.env{i}.mujoco_state"),
-                snap.mujoco_state.clone(),
-            );
+            ckpt.insert_vec(format!("sampler.env{i}.mujoco_state"), snap.mujoco_state.clone());
             ckpt.insert_vec(format!("sampler.env{i}.obs"), snap.obs.clone());
             ckpt.insert_vec(
                 format!("sampler.env{i}.carry"),
-                vec![
-                    snap.position[0],
-                    snap.position[1],
-                    snap.elapsed as f64,
-                    *ret,
-                    *len as f64,
-                ],
+                vec![snap.position[0], snap.position[1], snap.elapsed as f64, *ret, *len as f64],
             );
-            ckpt.set_meta(
-                &format!("sampler.env{i}.rng"),
-                format!("{}:{}", hex(&snap.rng_seed), snap.rng_word_pos),
-            );
+            ckpt.set_meta(&format!("sampler.env{i}.rng"), format!("{}:{}", hex(&snap.rng_seed), snap.rng_word_pos));
         }
         ckpt.set_meta("config", serde_json::to_string(&self.config)?);
         ckpt.set_meta("particles", self.config.disc.particles);
@@ -336,20 +309,9 @@ impl Trainer {
     }
 
     /// Continues a run from its checkpoint; the demonstrations must be the ones it used.
-    pub fn resume(
-        ckpt: &Checkpoint,
-        path: &str,
-        demos: &Demonstrations,
-        workers: usize,
-    ) -> Result<Self> {
-        let mismatch = |reason: String| CheckpointError::Mismatch {
-            path: path.into(),
-            reason,
-        };
-        let meta = |k: &str| {
-            ckpt.meta(k)
-                .ok_or_else(|| mismatch(format!("no {k} in its metadata")))
-        };
+    pub fn resume(ckpt: &Checkpoint, path: &str, demos: &Demonstrations, workers: usize) -> Result<Self> {
+        let mismatch = |reason: String| CheckpointError::Mismatch { path: path.into(), reason };
+        let meta = |k: &str| ckpt.meta(k).ok_or_else(|| mismatch(format!("no {k} in its metadata")));
         let config: ImitationConfig =
             serde_json::from_str(meta("config")?).map_err(|e| mismatch(format!("config: {e}")))?;
         let task = crate::envs::task_by_name(meta("env")?)?;
@@ -362,16 +324,8 @@ impl Trainer {
             .map(|k| -> Result<Vec<f64>> {
                 let mut flat = Vec::new();
                 for (i, w) in t.disc.nets.sizes().windows(2).enumerate() {
-                    flat.extend_from_slice(ckpt.tensor(
-                        &format!("disc.{k}.l{i}.weight"),
-                        w[0] * w[1],
-                        path,
-                    )?);
-                    flat.extend_from_slice(ckpt.tensor(
-                        &format!("disc.{k}.l{i}.bias"),
-                        w[1],
-                        path,
-                    )?);
+                    flat.extend_from_slice(ckpt.tensor(&format!("disc.{k}.l{i}.weight"), w[0] * w[1], path)?);
+                    flat.extend_from_slice(ckpt.tensor(&format!("disc.{k}.l{i}.bias"), w[1], path)?);
                 }
                 Ok(flat)
             })
@@ -383,12 +337,8 @@ impl Trainer {
         t.disc.norm.count = ckpt.tensor("disc_norm.count", 1, path)?[0];
         let plen = t.disc.nets.particle_len();
         for (k, adam) in t.disc.svgd.adams.iter_mut().enumerate() {
-            adam.m = ckpt
-                .tensor(&format!("disc_adam.{k}.m"), plen, path)?
-                .to_vec();
-            adam.v = ckpt
-                .tensor(&format!("disc_adam.{k}.v"), plen, path)?
-                .to_vec();
+            adam.m = ckpt.tensor(&format!("disc_adam.{k}.m"), plen, path)?.to_vec();
+            adam.v = ckpt.tensor(&format!("disc_adam.{k}.v"), plen, path)?.to_vec();
             adam.t = ckpt.tensor(&format!("disc_adam.{k}.t"), 1, path)?[0] as u64;
         }
 
@@ -404,13 +354,10 @@ impl Trainer {
                 .ok_or_else(|| mismatch(format!("bad rng of env {i}")))?;
             let snap = EnvSnapshot {
                 mujoco_state: state.data.clone(),
-                obs: ckpt
-                    .tensor(&format!("sampler.env{i}.obs"), spec.obs_dim, path)?
-                    .to_vec(),
+                obs: ckpt.tensor(&format!("sampler.env{i}.obs"), spec.obs_dim, path)?.to_vec(),
                 position: [carry[0], carry[1]],
                 elapsed: carry[2] as usize,
-                rng_seed: unhex(seed_hex)
-                    .ok_or_else(|| mismatch(format!("bad rng seed of env {i}")))?,
+                rng_seed: unhex(seed_hex).ok_or_else(|| mismatch(format!("bad rng seed of env {i}")))?,
                 rng_word_pos: word_pos.parse()?,
             };
             snapshots.push((snap, carry[3], carry[4] as usize));
@@ -450,8 +397,7 @@ pub fn train(
     config: ImitationConfig,
     opts: &TrainOptions,
 ) -> Result<PathBuf> {
-    std::fs::create_dir_all(&opts.out)
-        .with_context(|| format!("creating {}", opts.out.display()))?;
+    std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
     let last = opts.out.join("last.safetensors");
     let metrics_path = opts.out.join("metrics.csv");
     let mut trainer = if opts.resume && last.exists() {
@@ -465,9 +411,7 @@ pub fn train(
     };
     let total = trainer.config.iterations;
     let end = opts.stop_after.map_or(total, |s| s.min(total));
-    let mut metrics = std::fs::OpenOptions::new()
-        .append(true)
-        .open(&metrics_path)?;
+    let mut metrics = std::fs::OpenOptions::new().append(true).open(&metrics_path)?;
     let bar = progress_bar(opts.progress, total as u64, trainer.iteration as u64);
     let wall_before = trainer.wall_s;
     let start = Instant::now();
@@ -494,11 +438,7 @@ pub fn train(
         if trainer.iteration % trainer.config.checkpoint_every == 0 || trainer.iteration == end {
             metrics.flush()?;
             let ckpt = trainer.checkpoint()?;
-            ckpt.save(
-                &opts
-                    .out
-                    .join(format!("ckpt-{}.safetensors", trainer.iteration)),
-            )?;
+            ckpt.save(&opts.out.join(format!("ckpt-{}.safetensors", trainer.iteration)))?;
             ckpt.save(&last)?;
         }
     }

@@ -14,15 +14,7 @@ pub struct Adam {
 
 impl Adam {
     pub fn new(len: usize, lr: f64) -> Self {
-        Self {
-            lr,
-            beta1: 0.9,
-            beta2: 0.999,
-            eps: 1e-8,
-            m: vec![0.0; len],
-            v: vec![0.0; len],
-            t: 0,
-        }
+        Self { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, m: vec![0.0; len], v: vec![0.0; len], t: 0 }
     }
 
     /// One descent step on `params` along `grad`, in place.
@@ -60,9 +52,6 @@ mod tests {
             let g = [2.0 * (p[0] - 1.0), 8.0 * (p[1] + 0.5)];
             adam.descend(&mut p, &g);
         }
-        assert!(
-            (p[0] - 1.0).abs() < 1e-3 && (p[1] + 0.5).abs() < 1e-3,
-            "{p:?}"
-        );
+        assert!((p[0] - 1.0).abs() < 1e-3 && (p[1] + 0.5).abs() < 1e-3, "{p:?}");
     }
 }

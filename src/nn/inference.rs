@@ -45,11 +45,7 @@ impl MlpWeights {
                 for (o, y) in out[r * n_out..(r + 1) * n_out].iter_mut().enumerate() {
                     let wrow = &w[o * n_in..(o + 1) * n_in];
                     let s: f64 = wrow.iter().zip(x).map(|(a, b)| a * b).sum();
-                    *y = if i < last {
-                        (s + b[o]).tanh()
-                    } else {
-                        s + b[o]
-                    };
+                    *y = if i < last { (s + b[o]).tanh() } else { s + b[o] };
                 }
             }
             h = out;
@@ -73,11 +69,7 @@ impl PolicyWeights {
             LogStd::StateDependent => None,
             LogStd::Constant(v) => Some(to_f64(v.as_tensor())?),
         };
-        Ok(Self {
-            net: MlpWeights::from_mlp(&policy.net)?,
-            log_std,
-            act_dim: policy.act_dim(),
-        })
+        Ok(Self { net: MlpWeights::from_mlp(&policy.net)?, log_std, act_dim: policy.act_dim() })
     }
 
     /// Mean and log σ for each row of normalised observations, each `rows × act_dim`.
@@ -87,16 +79,10 @@ impl PolicyWeights {
         match &self.log_std {
             Some(log_std) => {
                 let rows = out.len() / a;
-                (
-                    out,
-                    log_std.iter().copied().cycle().take(rows * a).collect(),
-                )
+                (out, log_std.iter().copied().cycle().take(rows * a).collect())
             }
             None => {
-                let (mut mean, mut log_std) = (
-                    Vec::with_capacity(out.len() / 2),
-                    Vec::with_capacity(out.len() / 2),
-                );
+                let (mut mean, mut log_std) = (Vec::with_capacity(out.len() / 2), Vec::with_capacity(out.len() / 2));
                 for row in out.chunks(2 * a) {
                     mean.extend_from_slice(&row[..a]);
                     log_std.extend_from_slice(&row[a..]);

@@ -17,22 +17,13 @@ impl Linear {
     /// Normalised-column initialisation (as in OpenAI baselines): each output unit's weights
     /// are Gaussian, rescaled to Euclidean norm `scale`; biases are zero. A small `scale`
     /// (0.01) on a policy's last layer starts it near a zero-mean, unit-std Gaussian.
-    pub fn new(
-        inputs: usize,
-        outputs: usize,
-        scale: f64,
-        dtype: DType,
-        rng: &mut impl Rng,
-    ) -> Result<Self> {
-        let mut w: Vec<f64> = (0..inputs * outputs)
-            .map(|_| rng.sample(StandardNormal))
-            .collect();
+    pub fn new(inputs: usize, outputs: usize, scale: f64, dtype: DType, rng: &mut impl Rng) -> Result<Self> {
+        let mut w: Vec<f64> = (0..inputs * outputs).map(|_| rng.sample(StandardNormal)).collect();
         for row in w.chunks_mut(inputs) {
             let norm = row.iter().map(|v| v * v).sum::<f64>().sqrt().max(1e-12);
             row.iter_mut().for_each(|v| *v *= scale / norm);
         }
-        let weight =
-            Var::from_tensor(&Tensor::from_vec(w, (outputs, inputs), &DEVICE)?.to_dtype(dtype)?)?;
+        let weight = Var::from_tensor(&Tensor::from_vec(w, (outputs, inputs), &DEVICE)?.to_dtype(dtype)?)?;
         let bias = Var::from_tensor(&Tensor::zeros(outputs, dtype, &DEVICE)?)?;
         Ok(Self { weight, bias })
     }
@@ -48,8 +39,7 @@ impl Linear {
 
 impl Module for Linear {
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        x.matmul(&self.weight.as_tensor().t()?)?
-            .broadcast_add(self.bias.as_tensor())
+        x.matmul(&self.weight.as_tensor().t()?)?.broadcast_add(self.bias.as_tensor())
     }
 }
 
@@ -76,15 +66,7 @@ impl Mlp {
         let layers = sizes
             .windows(2)
             .enumerate()
-            .map(|(i, w)| {
-                Linear::new(
-                    w[0],
-                    w[1],
-                    if i == last { output_scale } else { 1.0 },
-                    dtype,
-                    rng,
-                )
-            })
+            .map(|(i, w)| Linear::new(w[0], w[1], if i == last { output_scale } else { 1.0 }, dtype, rng))
             .collect::<Result<Vec<_>>>()?;
         Ok(Self { layers })
     }
@@ -106,12 +88,7 @@ impl Mlp {
         self.layers
             .iter()
             .enumerate()
-            .flat_map(|(i, l)| {
-                [
-                    (format!("l{i}.weight"), l.weight.clone()),
-                    (format!("l{i}.bias"), l.bias.clone()),
-                ]
-            })
+            .flat_map(|(i, l)| [(format!("l{i}.weight"), l.weight.clone()), (format!("l{i}.bias"), l.bias.clone())])
             .collect()
     }
 }
@@ -122,7 +99,7 @@ impl Module for Mlp {
         for (i, layer) in self.layers.iter().enumerate() {
             h = layer.forward(&h)?;
             if i + 1 < self.layers.len() {
-                h = h.tanh()?;
+                h = super::tanh::tanh(&h)?;
             }
         }
         Ok(h)

@@ -12,6 +12,7 @@ pub mod normalizer;
 pub mod params;
 pub mod policy;
 pub mod stacked;
+pub mod tanh;
 
 pub use adam::Adam;
 pub use mlp::{Linear, Mlp};
@@ -51,27 +52,18 @@ pub fn check_second_order_autodiff() -> Result<(), String> {
     if WORKS.with(|w| *w) {
         Ok(())
     } else {
-        Err(
-            "second-order autodiff is off in this thread: candle detaches gradients unless \
+        Err("second-order autodiff is off in this thread: candle detaches gradients unless \
              CANDLE_GRAD_DO_NOT_DETACH=1 is set before the thread's first backward pass \
              (the zoo binary sets it at start-up; set it yourself when using the library)"
-                .into(),
-        )
+            .into())
     }
 }
 
 fn probe_second_order() -> candle_core::Result<bool> {
     let x = candle_core::Var::new(&[1.0f64], &DEVICE)?;
     let y = x.as_tensor().sqr()?.sqr()?.sum_all()?;
-    let dy = y
-        .backward()?
-        .get(x.as_tensor())
-        .cloned()
-        .unwrap_or(x.zeros_like()?);
+    let dy = y.backward()?.get(x.as_tensor()).cloned().unwrap_or(x.zeros_like()?);
     let d2y = dy.sum_all()?.backward()?;
-    let second = d2y
-        .get(x.as_tensor())
-        .map(|g| g.sum_all()?.to_scalar::<f64>())
-        .transpose()?;
+    let second = d2y.get(x.as_tensor()).map(|g| g.sum_all()?.to_scalar::<f64>()).transpose()?;
     Ok(second.is_some_and(|v| (v - 12.0).abs() < 1e-9))
 }

@@ -15,11 +15,7 @@ const EPS: f64 = 1e-8;
 
 impl RunningNorm {
     pub fn new(dim: usize) -> Self {
-        Self {
-            mean: vec![0.0; dim],
-            var: vec![1.0; dim],
-            count: 0.0,
-        }
+        Self { mean: vec![0.0; dim], var: vec![1.0; dim], count: 0.0 }
     }
 
     pub fn dim(&self) -> usize {
@@ -57,9 +53,7 @@ impl RunningNorm {
         let total = self.count + n;
         for i in 0..dim {
             let delta = batch_mean[i] - self.mean[i];
-            let m2 = self.var[i] * self.count
-                + batch_var[i] * n
-                + delta * delta * self.count * n / total;
+            let m2 = self.var[i] * self.count + batch_var[i] * n + delta * delta * self.count * n / total;
             self.mean[i] += delta * n / total;
             self.var[i] = m2 / total;
         }
@@ -88,9 +82,7 @@ mod tests {
 
     #[test]
     fn batched_updates_equal_one_pass_statistics() {
-        let data: Vec<f64> = (0..300)
-            .map(|i| ((i * 37 % 101) as f64).sin() * 3.0 + (i % 3) as f64)
-            .collect();
+        let data: Vec<f64> = (0..300).map(|i| ((i * 37 % 101) as f64).sin() * 3.0 + (i % 3) as f64).collect();
         let mut norm = RunningNorm::new(3);
         for chunk in data.chunks(3 * 17) {
             norm.update(chunk);

@@ -40,18 +40,13 @@ impl Params {
 
     /// Splits a flat vector into tensors shaped (and typed) like the parameters.
     pub fn unflatten(&self, flat: &[f64]) -> Result<Vec<Tensor>> {
-        assert_eq!(
-            flat.len(),
-            self.len(),
-            "flat vector length does not match the parameters"
-        );
+        assert_eq!(flat.len(), self.len(), "flat vector length does not match the parameters");
         let mut offset = 0;
         self.vars
             .iter()
             .map(|(_, v)| {
                 let n = v.elem_count();
-                let t = Tensor::from_slice(&flat[offset..offset + n], v.shape(), &DEVICE)?
-                    .to_dtype(v.dtype());
+                let t = Tensor::from_slice(&flat[offset..offset + n], v.shape(), &DEVICE)?.to_dtype(v.dtype());
                 offset += n;
                 t
             })

@@ -38,22 +38,14 @@ impl GaussianPolicy {
         dtype: DType,
         rng: &mut impl Rng,
     ) -> Result<Self> {
-        let outputs = if state_dependent_std {
-            2 * act_dim
-        } else {
-            act_dim
-        };
+        let outputs = if state_dependent_std { 2 * act_dim } else { act_dim };
         let net = Mlp::new(obs_dim, hidden, outputs, 0.01, dtype, rng)?;
         let log_std = if state_dependent_std {
             LogStd::StateDependent
         } else {
             LogStd::Constant(Var::from_tensor(&Tensor::zeros(act_dim, dtype, &DEVICE)?)?)
         };
-        Ok(Self {
-            net,
-            log_std,
-            act_dim,
-        })
+        Ok(Self { net, log_std, act_dim })
     }
 
     pub fn obs_dim(&self) -> usize {
@@ -81,10 +73,7 @@ impl GaussianPolicy {
                 log_std: out.narrow(D::Minus1, self.act_dim, self.act_dim)?,
             }),
             LogStd::Constant(log_std) => {
-                let log_std = log_std
-                    .as_tensor()
-                    .unsqueeze(0)?
-                    .broadcast_as(out.shape())?;
+                let log_std = log_std.as_tensor().unsqueeze(0)?.broadcast_as(out.shape())?;
                 Ok(Dist { mean: out, log_std })
             }
         }
@@ -102,10 +91,7 @@ impl GaussianPolicy {
 
 impl Dist {
     pub fn detach(&self) -> Dist {
-        Dist {
-            mean: self.mean.detach(),
-            log_std: self.log_std.detach(),
-        }
+        Dist { mean: self.mean.detach(), log_std: self.log_std.detach() }
     }
 
     /// log π(a|s) for each row, `[batch]`.
@@ -129,8 +115,6 @@ impl Dist {
     /// Differential entropy of each row, `[batch]`.
     pub fn entropy(&self) -> Result<Tensor> {
         let d = self.mean.dim(D::Minus1)? as f64;
-        self.log_std
-            .sum(D::Minus1)?
-            .affine(1.0, 0.5 * d * (1.0 + LN_2PI))
+        self.log_std.sum(D::Minus1)?.affine(1.0, 0.5 * d * (1.0 + LN_2PI))
     }
 }

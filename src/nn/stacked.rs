@@ -36,17 +36,10 @@ impl StackedMlp {
         let mut layers = Vec::new();
         for (i, w) in sizes.windows(2).enumerate() {
             let scale = if i == last { output_scale } else { 1.0 };
-            let particles = (0..k)
-                .map(|_| Linear::new(w[0], w[1], scale, DType::F64, rng))
-                .collect::<Result<Vec<_>>>()?;
-            let weights = particles
-                .iter()
-                .map(|l| l.weight.as_tensor().clone())
-                .collect::<Vec<_>>();
-            let biases = particles
-                .iter()
-                .map(|l| l.bias.as_tensor().unsqueeze(0))
-                .collect::<Result<Vec<_>>>()?;
+            let particles =
+                (0..k).map(|_| Linear::new(w[0], w[1], scale, DType::F64, rng)).collect::<Result<Vec<_>>>()?;
+            let weights = particles.iter().map(|l| l.weight.as_tensor().clone()).collect::<Vec<_>>();
+            let biases = particles.iter().map(|l| l.bias.as_tensor().unsqueeze(0)).collect::<Result<Vec<_>>>()?;
             layers.push((
                 Var::from_tensor(&Tensor::stack(&weights, 0)?.to_dtype(dtype)?)?,
                 Var::from_tensor(&Tensor::stack(&biases, 0)?.to_dtype(dtype)?)?,
@@ -73,11 +66,9 @@ impl StackedMlp {
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let mut h = x.clone();
         for (i, (w, b)) in self.layers.iter().enumerate() {
-            h = h
-                .matmul(&w.as_tensor().transpose(1, 2)?)?
-                .broadcast_add(b.as_tensor())?;
+            h = h.matmul(&w.as_tensor().transpose(1, 2)?)?.broadcast_add(b.as_tensor())?;
             if i + 1 < self.layers.len() {
-                h = h.tanh()?;
+                h = super::tanh::tanh(&h)?;
             }
         }
         Ok(h)
@@ -123,10 +114,7 @@ impl StackedMlp {
         for (w, b) in &self.layers {
             for t in [w, b] {
                 let per = t.elem_count() / self.k;
-                let data: Vec<f64> = particles
-                    .iter()
-                    .flat_map(|p| p[offset..offset + per].iter().copied())
-                    .collect();
+                let data: Vec<f64> = particles.iter().flat_map(|p| p[offset..offset + per].iter().copied()).collect();
                 t.set(&Tensor::from_vec(data, t.shape(), &DEVICE)?.to_dtype(t.dtype())?)?;
                 offset += per;
             }
@@ -136,10 +124,7 @@ impl StackedMlp {
 
     /// Scalars per particle.
     pub fn particle_len(&self) -> usize {
-        self.layers
-            .iter()
-            .map(|(w, b)| (w.elem_count() + b.elem_count()) / self.k)
-            .sum()
+        self.layers.iter().map(|(w, b)| (w.elem_count() + b.elem_count()) / self.k).sum()
     }
 
     /// Per-particle tensors named `<k>.l<i>.weight` / `<k>.l<i>.bias`, shapes `[out, in]` / `[out]`.
@@ -154,11 +139,7 @@ impl StackedMlp {
                     vec![n_out, n_in],
                     wd[k * n_out * n_in..(k + 1) * n_out * n_in].to_vec(),
                 ));
-                out.push((
-                    format!("{k}.l{i}.bias"),
-                    vec![n_out],
-                    bd[k * n_out..(k + 1) * n_out].to_vec(),
-                ));
+                out.push((format!("{k}.l{i}.bias"), vec![n_out], bd[k * n_out..(k + 1) * n_out].to_vec()));
             }
         }
         Ok(out)

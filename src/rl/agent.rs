@@ -59,34 +59,12 @@ pub struct Agent {
 }
 
 impl Agent {
-    pub fn new(
-        obs_dim: usize,
-        act_dim: usize,
-        config: AgentConfig,
-        dtype: DType,
-        rng: &mut impl Rng,
-    ) -> Result<Self> {
-        let policy = GaussianPolicy::new(
-            obs_dim,
-            act_dim,
-            &config.policy_hidden,
-            config.state_dependent_std,
-            dtype,
-            rng,
-        )?;
+    pub fn new(obs_dim: usize, act_dim: usize, config: AgentConfig, dtype: DType, rng: &mut impl Rng) -> Result<Self> {
+        let policy =
+            GaussianPolicy::new(obs_dim, act_dim, &config.policy_hidden, config.state_dependent_std, dtype, rng)?;
         let value = Mlp::new(obs_dim, &config.value_hidden, 1, 1.0, dtype, rng)?;
-        let value_adam = Adam::new(
-            crate::nn::Params::new(value.named_vars()).len(),
-            config.value_lr,
-        );
-        Ok(Self {
-            config,
-            policy,
-            value,
-            value_adam,
-            obs_norm: RunningNorm::new(obs_dim),
-            dtype,
-        })
+        let value_adam = Adam::new(crate::nn::Params::new(value.named_vars()).len(), config.value_lr);
+        Ok(Self { config, policy, value, value_adam, obs_norm: RunningNorm::new(obs_dim), dtype })
     }
 
     /// A snapshot of the policy for acting.
@@ -95,27 +73,12 @@ impl Agent {
     }
 
     /// Improves the policy on `rollout`, scored by `rewards` (the env's or a learned cost's).
-    pub fn update(
-        &mut self,
-        rollout: &Rollout,
-        rewards: &[f64],
-        rng: &mut impl Rng,
-    ) -> Result<UpdateStats> {
+    pub fn update(&mut self, rollout: &Rollout, rewards: &[f64], rng: &mut impl Rng) -> Result<UpdateStats> {
         let (n, obs_dim, act_dim) = (rollout.len(), rollout.obs_dim, rollout.act_dim);
         assert_eq!(rewards.len(), n);
         self.obs_norm.update(&rollout.obs);
-        let obs = matrix(
-            &self.obs_norm.normalize(&rollout.obs),
-            n,
-            obs_dim,
-            self.dtype,
-        )?;
-        let next_obs = matrix(
-            &self.obs_norm.normalize(&rollout.next_obs),
-            n,
-            obs_dim,
-            self.dtype,
-        )?;
+        let obs = matrix(&self.obs_norm.normalize(&rollout.obs), n, obs_dim, self.dtype)?;
+        let next_obs = matrix(&self.obs_norm.normalize(&rollout.next_obs), n, obs_dim, self.dtype)?;
         let values = predict(&self.value, &obs)?;
         let next_values = predict(&self.value, &next_obs)?;
         let adv = gae(
@@ -134,13 +97,7 @@ impl Agent {
         let standardized: Vec<f64> = adv.iter().map(|a| (a - adv_mean) / adv_std).collect();
 
         let actions = matrix(&rollout.actions, n, act_dim, self.dtype)?;
-        let trpo = trpo_step(
-            &self.policy,
-            &obs,
-            &actions,
-            &vector(&standardized, self.dtype)?,
-            &self.config.trpo,
-        )?;
+        let trpo = trpo_step(&self.policy, &obs, &actions, &vector(&standardized, self.dtype)?, &self.config.trpo)?;
         let value_loss = fit_value(
             &self.value,
             &mut self.value_adam,
@@ -157,16 +114,9 @@ impl Agent {
 /// Checkpoint I/O: tensors under `policy.*`, `value.*`, `obs_norm.*` and `value_adam.*`.
 impl Agent {
     pub fn write_to(&self, ckpt: &mut crate::checkpoint::Checkpoint) -> Result<()> {
-        for (prefix, vars) in [
-            ("policy", self.policy.named_vars()),
-            ("value", self.value.named_vars()),
-        ] {
+        for (prefix, vars) in [("policy", self.policy.named_vars()), ("value", self.value.named_vars())] {
             for (name, var) in vars {
-                ckpt.insert(
-                    format!("{prefix}.{name}"),
-                    var.dims().to_vec(),
-                    crate::nn::to_f64(var.as_tensor())?,
-                );
+                ckpt.insert(format!("{prefix}.{name}"), var.dims().to_vec(), crate::nn::to_f64(var.as_tensor())?);
             }
         }
         ckpt.insert_vec("obs_norm.mean", self.obs_norm.mean.clone());
@@ -175,10 +125,7 @@ impl Agent {
         ckpt.insert_vec("value_adam.m", self.value_adam.m.clone());
         ckpt.insert_vec("value_adam.v", self.value_adam.v.clone());
         ckpt.insert_vec("value_adam.t", vec![self.value_adam.t as f64]);
-        ckpt.set_meta(
-            "agent",
-            serde_json::to_string(&self.config).expect("agent config serialises"),
-        );
+        ckpt.set_meta("agent", serde_json::to_string(&self.config).expect("agent config serialises"));
         Ok(())
     }
 
@@ -191,22 +138,13 @@ impl Agent {
         path: &str,
     ) -> std::result::Result<Self, crate::checkpoint::CheckpointError> {
         use crate::checkpoint::CheckpointError;
-        let mismatch = |reason: String| CheckpointError::Mismatch {
-            path: path.into(),
-            reason,
-        };
-        let config: AgentConfig = serde_json::from_str(
-            ckpt.meta("agent")
-                .ok_or_else(|| mismatch("no agent config in its metadata".into()))?,
-        )
-        .map_err(|e| mismatch(format!("agent config does not parse: {e}")))?;
+        let mismatch = |reason: String| CheckpointError::Mismatch { path: path.into(), reason };
+        let config: AgentConfig =
+            serde_json::from_str(ckpt.meta("agent").ok_or_else(|| mismatch("no agent config in its metadata".into()))?)
+                .map_err(|e| mismatch(format!("agent config does not parse: {e}")))?;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-        let mut agent = Agent::new(obs_dim, act_dim, config, dtype, &mut rng)
-            .map_err(|e| mismatch(e.to_string()))?;
-        for (prefix, vars) in [
-            ("policy", agent.policy.named_vars()),
-            ("value", agent.value.named_vars()),
-        ] {
+        let mut agent = Agent::new(obs_dim, act_dim, config, dtype, &mut rng).map_err(|e| mismatch(e.to_string()))?;
+        for (prefix, vars) in [("policy", agent.policy.named_vars()), ("value", agent.value.named_vars())] {
             for (name, var) in vars {
                 let data = ckpt.tensor(&format!("{prefix}.{name}"), var.elem_count(), path)?;
                 let t = candle_core::Tensor::from_slice(data, var.shape(), &crate::nn::DEVICE)

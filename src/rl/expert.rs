@@ -15,8 +15,7 @@ use crate::checkpoint::Checkpoint;
 use crate::envs::Task;
 use crate::preset::ExpertPreset;
 
-pub const METRICS_HEADER: &str =
-    "iteration,env_steps,wall_s,mean_return,episodes,mean_kl,entropy,value_loss";
+pub const METRICS_HEADER: &str = "iteration,env_steps,wall_s,mean_return,episodes,mean_kl,entropy,value_loss";
 
 pub struct ExpertOptions {
     pub seed: u64,
@@ -50,43 +49,22 @@ fn save(
     Ok(())
 }
 
-pub fn train_expert(
-    task: &'static dyn Task,
-    preset: &ExpertPreset,
-    opts: &ExpertOptions,
-) -> Result<PathBuf> {
+pub fn train_expert(task: &'static dyn Task, preset: &ExpertPreset, opts: &ExpertOptions) -> Result<PathBuf> {
     let spec = task.spec();
-    std::fs::create_dir_all(&opts.out)
-        .with_context(|| format!("creating {}", opts.out.display()))?;
+    std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
     let last = opts.out.join("last.safetensors");
     let metrics_path = opts.out.join("metrics.csv");
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
-    let (mut agent, mut iteration, mut env_steps, mut wall_before) = if opts.resume && last.exists()
-    {
+    let (mut agent, mut iteration, mut env_steps, mut wall_before) = if opts.resume && last.exists() {
         let ckpt = Checkpoint::load(&last)?;
         let shown = last.display().to_string();
         let agent = Agent::read_from(&ckpt, spec.obs_dim, spec.act_dim, DType::F32, &shown)?;
-        let num = |k: &str| -> Result<f64> {
-            Ok(ckpt
-                .meta(k)
-                .with_context(|| format!("{shown}: no {k}"))?
-                .parse::<f64>()?)
-        };
+        let num =
+            |k: &str| -> Result<f64> { Ok(ckpt.meta(k).with_context(|| format!("{shown}: no {k}"))?.parse::<f64>()?) };
         rng.set_word_pos(ckpt.meta("rng_word_pos").unwrap_or("0").parse::<u128>()?);
-        (
-            agent,
-            num("iteration")? as usize,
-            num("env_steps")? as usize,
-            num("wall_s")?,
-        )
+        (agent, num("iteration")? as usize, num("env_steps")? as usize, num("wall_s")?)
     } else {
-        let agent = Agent::new(
-            spec.obs_dim,
-            spec.act_dim,
-            preset.agent_config(),
-            DType::F32,
-            &mut rng,
-        )?;
+        let agent = Agent::new(spec.obs_dim, spec.act_dim, preset.agent_config(), DType::F32, &mut rng)?;
         std::fs::write(&metrics_path, format!("{METRICS_HEADER}\n"))?;
         (agent, 0, 0, 0.0)
     };
@@ -95,20 +73,10 @@ pub fn train_expert(
     }
     let total = opts.total_steps.unwrap_or(preset.total_steps);
     // Episodes restart on resume; a fresh seed per start keeps them from repeating.
-    let mut sampler = Sampler::new(
-        task,
-        preset.n_envs,
-        opts.workers,
-        opts.seed.wrapping_mul(7919).wrapping_add(iteration as u64),
-    )?;
-    let mut metrics = std::fs::OpenOptions::new()
-        .append(true)
-        .open(&metrics_path)?;
-    let bar = progress_bar(
-        opts.progress,
-        total.div_ceil(preset.batch) as u64,
-        iteration as u64,
-    );
+    let mut sampler =
+        Sampler::new(task, preset.n_envs, opts.workers, opts.seed.wrapping_mul(7919).wrapping_add(iteration as u64))?;
+    let mut metrics = std::fs::OpenOptions::new().append(true).open(&metrics_path)?;
+    let bar = progress_bar(opts.progress, total.div_ceil(preset.batch) as u64, iteration as u64);
     let start = Instant::now();
     while env_steps < total {
         let rollout = sampler.collect(&agent.policy_weights()?, &agent.obs_norm, preset.batch)?;
@@ -142,12 +110,8 @@ pub fn truncate_metrics(path: &Path, iteration: usize, header: &str) -> Result<(
     let text = std::fs::read_to_string(path).unwrap_or_else(|_| format!("{header}\n"));
     let mut kept: Vec<&str> = Vec::new();
     for (i, line) in text.lines().enumerate() {
-        let keep = i == 0
-            || line
-                .split(',')
-                .next()
-                .and_then(|v| v.parse::<usize>().ok())
-                .is_some_and(|it| it <= iteration);
+        let keep =
+            i == 0 || line.split(',').next().and_then(|v| v.parse::<usize>().ok()).is_some_and(|it| it <= iteration);
         if keep {
             kept.push(line);
         }
@@ -162,11 +126,9 @@ pub fn progress_bar(show: bool, len: u64, pos: u64) -> ProgressBar {
     }
     let bar = ProgressBar::new(len);
     bar.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] {pos}/{len} it  {msg}  (eta {eta})",
-        )
-        .expect("valid template")
-        .progress_chars("=> "),
+        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} it  {msg}  (eta {eta})")
+            .expect("valid template")
+            .progress_chars("=> "),
     );
     bar.set_position(pos);
     bar

@@ -16,24 +16,14 @@ pub fn gae(
     (gamma, lambda): (f64, f64),
 ) -> Vec<f64> {
     let n = rewards.len();
-    assert!(
-        values.len() == n && next_values.len() == n && terminated.len() == n && done.len() == n
-    );
-    assert_eq!(
-        n % n_envs,
-        0,
-        "the batch must hold the same number of steps for every env"
-    );
+    assert!(values.len() == n && next_values.len() == n && terminated.len() == n && done.len() == n);
+    assert_eq!(n % n_envs, 0, "the batch must hold the same number of steps for every env");
     let mut adv = vec![0.0; n];
     for i in 0..n_envs {
         let mut running = 0.0;
         for t in (0..n / n_envs).rev() {
             let k = t * n_envs + i;
-            let future = if terminated[k] {
-                0.0
-            } else {
-                gamma * next_values[k]
-            };
+            let future = if terminated[k] { 0.0 } else { gamma * next_values[k] };
             let delta = rewards[k] + future - values[k];
             if done[k] {
                 running = 0.0;
@@ -61,15 +51,7 @@ mod tests {
         let next_values = [1.0, 99.0, 2.0, 10.0, 4.0];
         let terminated = [false, true, false, false, false];
         let done = [false, true, false, true, false];
-        let adv = gae(
-            &rewards,
-            &values,
-            &next_values,
-            &terminated,
-            &done,
-            1,
-            (0.5, 0.5),
-        );
+        let adv = gae(&rewards, &values, &next_values, &terminated, &done, 1, (0.5, 0.5));
         // deltas: d0 = 1 + 0.5·1 − 0.5 = 1; d1 = 2 − 1 = 1; d2 = 3 + 0.5·2 − 1.5 = 2.5;
         //         d3 = 4 + 0.5·10 − 2 = 7; d4 = 5 + 0.5·4 − 2.5 = 4.5
         // A4 = 4.5; A3 = 7 (episode ends); A2 = 2.5 + 0.25·7 = 4.25; A1 = 1; A0 = 1 + 0.25·1 = 1.25
@@ -90,15 +72,7 @@ mod tests {
         for i in 0..2 {
             let pick = |x: &[f64]| x.iter().skip(i).step_by(2).copied().collect::<Vec<_>>();
             let pick_b = |x: &[bool]| x.iter().skip(i).step_by(2).copied().collect::<Vec<_>>();
-            let alone = gae(
-                &pick(&r),
-                &pick(&v),
-                &pick(&nv),
-                &pick_b(&term),
-                &pick_b(&term),
-                1,
-                (0.9, 0.8),
-            );
+            let alone = gae(&pick(&r), &pick(&v), &pick(&nv), &pick_b(&term), &pick_b(&term), 1, (0.9, 0.8));
             assert_eq!(pick(&adv), alone);
         }
     }

@@ -11,6 +11,4 @@ pub mod value;
 pub use agent::{Agent, AgentConfig, UpdateStats};
 pub use gae::gae;
 pub use rollout::{Rollout, Sampler};
-pub use trpo::{
-    TrpoConfig, TrpoStats, conjugate_gradient, fisher_vector_product, line_search, trpo_step,
-};
+pub use trpo::{TrpoConfig, TrpoStats, conjugate_gradient, fisher_vector_product, line_search, trpo_step};

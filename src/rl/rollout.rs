@@ -39,16 +39,11 @@ impl Rollout {
     }
 
     pub fn done(&self) -> Vec<bool> {
-        self.terminated
-            .iter()
-            .zip(&self.truncated)
-            .map(|(a, b)| *a || *b)
-            .collect()
+        self.terminated.iter().zip(&self.truncated).map(|(a, b)| *a || *b).collect()
     }
 
     pub fn mean_episode_return(&self) -> Option<f64> {
-        (!self.episodes.is_empty())
-            .then(|| self.episodes.iter().map(|e| e.0).sum::<f64>() / self.episodes.len() as f64)
+        (!self.episodes.is_empty()).then(|| self.episodes.iter().map(|e| e.0).sum::<f64>() / self.episodes.len() as f64)
     }
 
     /// The steps of each trajectory segment (an episode, or the part of one inside this batch),
@@ -83,22 +78,12 @@ pub struct Sampler {
 }
 
 impl Sampler {
-    pub fn new(
-        task: &'static dyn Task,
-        n_envs: usize,
-        workers: usize,
-        seed: u64,
-    ) -> Result<Self, EnvError> {
+    pub fn new(task: &'static dyn Task, n_envs: usize, workers: usize, seed: u64) -> Result<Self, EnvError> {
         let vec_env = VecEnv::new(task, n_envs, workers, seed)?;
         let (low, high) = vec_env.action_bounds();
         // The action noise has its own stream, apart from the envs' reset noise.
         let rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_ac71_0000_0000);
-        Ok(Self {
-            vec_env,
-            rng,
-            low,
-            high,
-        })
+        Ok(Self { vec_env, rng, low, high })
     }
 
     pub fn rng(&self) -> &ChaCha8Rng {
@@ -152,13 +137,8 @@ impl Sampler {
                 if let Some(ep) = s.episode {
                     r.episodes.push(ep);
                 }
-                let next = if s.done() {
-                    self.vec_env.final_obs()
-                } else {
-                    self.vec_env.obs()
-                };
-                r.next_obs
-                    .extend_from_slice(&next[i * obs_dim..(i + 1) * obs_dim]);
+                let next = if s.done() { self.vec_env.final_obs() } else { self.vec_env.obs() };
+                r.next_obs.extend_from_slice(&next[i * obs_dim..(i + 1) * obs_dim]);
             }
             r.obs.extend_from_slice(&obs);
         }

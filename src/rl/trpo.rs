@@ -20,13 +20,7 @@ pub struct TrpoConfig {
 
 impl Default for TrpoConfig {
     fn default() -> Self {
-        Self {
-            max_kl: 0.01,
-            cg_iters: 10,
-            cg_damping: 0.1,
-            fvp_subsample: 5,
-            line_search_steps: 10,
-        }
+        Self { max_kl: 0.01, cg_iters: 10, cg_damping: 0.1, fvp_subsample: 5, line_search_steps: 10 }
     }
 }
 
@@ -111,23 +105,10 @@ pub fn line_search(
 ) -> Result<Option<Accepted>> {
     let mut fraction = 1.0;
     for _ in 0..steps {
-        let theta: Vec<f64> = theta_old
-            .iter()
-            .zip(full_step)
-            .map(|(t, s)| t + fraction * s)
-            .collect();
+        let theta: Vec<f64> = theta_old.iter().zip(full_step).map(|(t, s)| t + fraction * s).collect();
         let (surrogate, kl) = evaluate(&theta)?;
-        if surrogate.is_finite()
-            && kl.is_finite()
-            && kl <= 1.5 * max_kl
-            && surrogate > surrogate_old
-        {
-            return Ok(Some(Accepted {
-                fraction,
-                theta,
-                surrogate,
-                kl,
-            }));
+        if surrogate.is_finite() && kl.is_finite() && kl <= 1.5 * max_kl && surrogate > surrogate_old {
+            return Ok(Some(Accepted { fraction, theta, surrogate, kl }));
         }
         fraction *= 0.5;
     }
@@ -148,21 +129,13 @@ pub fn trpo_step(
     let old = policy.dist(obs)?.detach();
     let old_log_prob = old.log_prob(actions)?;
     let surrogate = |dist: &Dist| -> Result<Tensor> {
-        (dist.log_prob(actions)? - &old_log_prob)?
-            .exp()?
-            .mul(advantages)?
-            .mean_all()
+        (dist.log_prob(actions)? - &old_log_prob)?.exp()?.mul(advantages)?.mean_all()
     };
     let surrogate_loss = surrogate(&policy.dist(obs)?)?;
-    let surrogate_old = surrogate_loss
-        .to_dtype(candle_core::DType::F64)?
-        .to_scalar::<f64>()?;
+    let surrogate_old = surrogate_loss.to_dtype(candle_core::DType::F64)?.to_scalar::<f64>()?;
     let g = params.flat_grad(&surrogate_loss.backward()?)?;
     if dot(&g, &g) == 0.0 || !g.iter().all(|x| x.is_finite()) {
-        return Ok(TrpoStats {
-            entropy: mean(&old.entropy()?)?,
-            ..Default::default()
-        });
+        return Ok(TrpoStats { entropy: mean(&old.entropy()?)?, ..Default::default() });
     }
 
     // The Fisher matrix is estimated on a subsample, as in the authors' code.
@@ -182,60 +155,33 @@ pub fn trpo_step(
     };
     let damped_fvp = |v: &[f64]| -> Result<Vec<f64>> {
         let mut fv = fisher_vector_product(policy, &params, &fvp_obs, &fvp_old, v)?;
-        fv.iter_mut()
-            .zip(v)
-            .for_each(|(f, x)| *f += cfg.cg_damping * x);
+        fv.iter_mut().zip(v).for_each(|(f, x)| *f += cfg.cg_damping * x);
         Ok(fv)
     };
     let step_dir = conjugate_gradient(damped_fvp, &g, cfg.cg_iters, 1e-10)?;
     let shs = 0.5 * dot(&step_dir, &damped_fvp(&step_dir)?);
     if !(shs.is_finite() && shs > 0.0) {
-        return Ok(TrpoStats {
-            entropy: mean(&old.entropy()?)?,
-            ..Default::default()
-        });
+        return Ok(TrpoStats { entropy: mean(&old.entropy()?)?, ..Default::default() });
     }
     let scale = (shs / cfg.max_kl).sqrt();
     let full_step: Vec<f64> = step_dir.iter().map(|s| s / scale).collect();
 
-    let accepted = line_search(
-        &theta_old,
-        &full_step,
-        surrogate_old,
-        cfg.max_kl,
-        cfg.line_search_steps,
-        |theta| {
-            params.set_flat(theta)?;
-            let dist = policy.dist(obs)?;
-            let surrogate = surrogate(&dist)?
-                .to_dtype(candle_core::DType::F64)?
-                .to_scalar::<f64>()?;
-            let kl = mean(&old.kl(&dist)?)?;
-            Ok((surrogate, kl))
-        },
-    )?;
+    let accepted = line_search(&theta_old, &full_step, surrogate_old, cfg.max_kl, cfg.line_search_steps, |theta| {
+        params.set_flat(theta)?;
+        let dist = policy.dist(obs)?;
+        let surrogate = surrogate(&dist)?.to_dtype(candle_core::DType::F64)?.to_scalar::<f64>()?;
+        let kl = mean(&old.kl(&dist)?)?;
+        Ok((surrogate, kl))
+    })?;
     match accepted {
-        Some(Accepted {
-            fraction,
-            theta,
-            surrogate,
-            kl,
-        }) => {
+        Some(Accepted { fraction, theta, surrogate, kl }) => {
             params.set_flat(&theta)?;
             let entropy = mean(&policy.dist(obs)?.entropy()?)?;
-            Ok(TrpoStats {
-                kl,
-                entropy,
-                surrogate_gain: surrogate - surrogate_old,
-                step_fraction: Some(fraction),
-            })
+            Ok(TrpoStats { kl, entropy, surrogate_gain: surrogate - surrogate_old, step_fraction: Some(fraction) })
         }
         None => {
             params.set_flat(&theta_old)?;
-            Ok(TrpoStats {
-                entropy: mean(&old.entropy()?)?,
-                ..Default::default()
-            })
+            Ok(TrpoStats { entropy: mean(&old.entropy()?)?, ..Default::default() })
         }
     }
 }
