@@ -150,3 +150,14 @@ pub fn load_policy(
     let actor = PolicyActor { policy: agent.policy_weights()?, norm: agent.obs_norm };
     Ok((task, actor, ckpt))
 }
+
+/// The run Table 1 reports: the median by mean return (the 3rd best of 5; of an even count, the
+/// better of the two middle runs). Returns its rank (1 = best), label and result.
+pub fn median_run(rows: &[(String, EvalResult)]) -> (usize, String, EvalResult) {
+    assert!(!rows.is_empty(), "no runs to rank");
+    let mut sorted: Vec<&(String, EvalResult)> = rows.iter().collect();
+    sorted.sort_by(|a, b| b.1.mean.partial_cmp(&a.1.mean).unwrap_or(std::cmp::Ordering::Equal));
+    let rank = sorted.len().div_ceil(2);
+    let (label, result) = sorted[rank - 1];
+    (rank, label.clone(), result.clone())
+}

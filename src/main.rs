@@ -94,9 +94,15 @@ struct ExpertArgs {
 }
 
 #[derive(Args)]
+#[command(group(clap::ArgGroup::new("what").required(true).args(["checkpoint", "runs"])))]
 struct EvalArgs {
+    /// One checkpoint to evaluate.
     #[arg(long)]
-    checkpoint: PathBuf,
+    checkpoint: Option<PathBuf>,
+    /// Several run folders: each one's last.safetensors is evaluated, and the median run
+    /// (the 3rd best of 5, as in the paper's Table 1) is reported.
+    #[arg(long, num_args = 1..)]
+    runs: Vec<PathBuf>,
     #[arg(long, default_value_t = 50)]
     episodes: usize,
     /// Episode j starts from reset(seed + j).
@@ -219,6 +225,17 @@ fn shipped_demos(env: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(relative)
 }
 
+fn ordinal(n: usize) -> String {
+    let suffix = match (n % 10, n % 100) {
+        (1, 11) | (2, 12) | (3, 13) => "th",
+        (1, _) => "st",
+        (2, _) => "nd",
+        (3, _) => "rd",
+        _ => "th",
+    };
+    format!("{n}{suffix}")
+}
+
 fn main() -> ExitCode {
     // candle keeps gradient graphs (for double-backprop Fisher-vector products) only where a
     // thread sees this before its first backward pass; set it before any thread starts.
@@ -321,8 +338,38 @@ fn run(cli: Cli) -> Result<ExitCode> {
             println!("expert checkpoint: {}", last.display());
             Ok(ExitCode::SUCCESS)
         }
+        Command::Eval(args) if !args.runs.is_empty() => {
+            let mut rows = Vec::new();
+            for dir in &args.runs {
+                let path = dir.join("last.safetensors");
+                let (task, actor, _) = zoo::eval::load_policy(&path)?;
+                let r = zoo::eval::evaluate(task, &actor, args.episodes, args.seed, args.stochastic, args.workers)
+                    .map_err(anyhow::Error::msg)?;
+                println!("{}: {:.2} ± {:.2} over {} episodes", dir.display(), r.mean, r.std, r.episodes);
+                rows.push((dir.display().to_string(), r));
+            }
+            let (rank, dir, r) = zoo::eval::median_run(&rows);
+            println!(
+                "{} best of {} runs ({dir}): {:.2} ± {:.2} over {} episodes",
+                ordinal(rank),
+                rows.len(),
+                r.mean,
+                r.std,
+                r.episodes
+            );
+            if args.json {
+                let runs: Vec<_> =
+                    rows.iter().map(|(d, r)| serde_json::json!({"run": d, "mean": r.mean, "std": r.std})).collect();
+                println!(
+                    "{}",
+                    serde_json::json!({"env": r.env, "episodes": r.episodes, "runs": runs, "rank": rank, "run": dir, "mean": r.mean, "std": r.std})
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Eval(args) => {
-            let (task, actor, _) = zoo::eval::load_policy(&args.checkpoint)?;
+            let checkpoint = args.checkpoint.expect("clap requires --checkpoint or --runs");
+            let (task, actor, _) = zoo::eval::load_policy(&checkpoint)?;
             let r = zoo::eval::evaluate(task, &actor, args.episodes, args.seed, args.stochastic, args.workers)
                 .map_err(anyhow::Error::msg)?;
             println!(
