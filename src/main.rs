@@ -236,11 +236,34 @@ fn ordinal(n: usize) -> String {
     format!("{n}{suffix}")
 }
 
+/// candle allocates a fresh buffer for every tensor op. mimalloc reuses freed buffers where
+/// glibc maps, faults in and zeroes new pages for each one over 128 KiB.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+/// mimalloc's `mi_option_purge_delay` (index 15 in mimalloc 2 and 3).
+const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
+
+/// By default mimalloc hands freed pages back to the OS after 10 ms, and the next op faults
+/// them in again; training reuses the same buffer sizes every iteration, so keep them.
+fn keep_freed_memory() {
+    // SAFETY: sets an allocator option; called before any thread starts.
+    unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, -1) };
+}
+
 fn main() -> ExitCode {
     // candle keeps gradient graphs (for double-backprop Fisher-vector products) only where a
     // thread sees this before its first backward pass; set it before any thread starts.
     // SAFETY: no other thread exists yet.
     unsafe { std::env::set_var("CANDLE_GRAD_DO_NOT_DETACH", "1") };
+    // Our nets are small: candle's own thread pool costs more than it gains at these sizes,
+    // and the trainer already keeps both cores busy (env workers, and the policy and SVGD steps
+    // side by side). Set RAYON_NUM_THREADS yourself to override.
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        // SAFETY: as above.
+        unsafe { std::env::set_var("RAYON_NUM_THREADS", "1") };
+    }
+    keep_freed_memory();
     let cli = Cli::parse();
     match run(cli) {
         Ok(code) => code,
@@ -409,8 +432,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
             );
             println!("  rollout           {:>8.1} ms", 1e3 * b.rollout_s);
             println!("  predictive cost   {:>8.1} ms", 1e3 * b.cost_s);
-            println!("  policy update     {:>8.1} ms", 1e3 * b.policy_s);
-            println!("  SVGD steps        {:>8.1} ms", 1e3 * b.discriminator_s);
+            println!("  policy step       {:>8.1} ms  (with the SVGD steps on a second thread)", 1e3 * b.policy_s);
+            println!("  SVGD steps        {:>8.1} ms  (on their own)", 1e3 * b.discriminator_s);
             if args.json {
                 println!("{}", serde_json::to_string(&b)?);
             }

@@ -179,8 +179,12 @@ impl Discriminator {
     /// Each particle's log-likelihood of the labels (agent pairs are the agent's, expert pairs
     /// the expert's) plus the entropy bonus, `[K]`.
     pub fn objective(&self, agent: &Pairs, expert: &Pairs) -> Result<(Tensor, DiscStats)> {
-        let la = self.logits(&self.inputs(agent.obs, agent.actions)?)?;
-        let le = self.logits(&self.inputs(expert.obs, expert.actions)?)?;
+        // Both sets of pairs go through the particles in one batched pass.
+        let na = agent.obs.len() / self.obs_dim;
+        let ne = expert.obs.len() / self.obs_dim;
+        let inputs = Tensor::cat(&[self.inputs(agent.obs, agent.actions)?, self.inputs(expert.obs, expert.actions)?], 0)?;
+        let all = self.logits(&inputs)?;
+        let (la, le) = (all.narrow(1, 0, na)?, all.narrow(1, na, ne)?);
         // log D on agent pairs, log(1 − D) on expert pairs: per pair, [K, B].
         let ll_agent = softplus(&la)?.neg()?;
         let ll_expert = softplus(&le.neg()?)?.neg()?;
@@ -192,15 +196,13 @@ impl Discriminator {
                 }
             }
         };
-        let all = Tensor::cat(&[&la, &le], 1)?;
         // Bernoulli entropy from logits: (1 − σ(l))·l + softplus(−l), with 1 − σ(l) = e^−softplus(l).
         let entropy = (softplus(&all)?.neg()?.exp()?.mul(&all)? + softplus(&all.neg()?)?)?.mean(D::Minus1)?;
         let objective =
             ((sum_over(&ll_agent, agent)? + sum_over(&ll_expert, expert)?)? + (entropy * self.config.entropy_bonus)?)?;
 
-        let (na, ne) = (la.dim(1)? as f64, le.dim(1)? as f64);
-        let bce = (ll_agent.sum_all()?.neg()?.to_dtype(DType::F64)?.to_scalar::<f64>()? / na
-            + ll_expert.sum_all()?.neg()?.to_dtype(DType::F64)?.to_scalar::<f64>()? / ne)
+        let bce = (ll_agent.sum_all()?.neg()?.to_dtype(DType::F64)?.to_scalar::<f64>()? / na as f64
+            + ll_expert.sum_all()?.neg()?.to_dtype(DType::F64)?.to_scalar::<f64>()? / ne as f64)
             / (2.0 * self.k() as f64);
         let mean_prob = |ll: &Tensor| -> Result<f64> { Ok(to_f64(&ll.exp()?.mean_all()?)?[0]) };
         let stats = DiscStats {

@@ -67,7 +67,12 @@ pub struct ImitationConfig {
     pub checkpoint_every: usize,
 }
 
-pub const METRICS_HEADER: &str = "iteration,env_steps,wall_s,mean_return,disc_loss,mean_kl,entropy,cost_disagreement,episodes,expert_accuracy,agent_accuracy";
+pub const METRICS_HEADER: &str = "iteration,env_steps,wall_s,mean_return,disc_loss,mean_kl,entropy,cost_disagreement,\
+episodes,expert_accuracy,agent_accuracy,eval_return";
+
+/// Deterministic episodes run at each checkpoint for the `eval_return` column (a learning curve
+/// free of the exploration noise in `mean_return`).
+pub const CURVE_EPISODES: usize = 5;
 
 pub struct TrainOptions {
     pub seed: u64,
@@ -149,7 +154,9 @@ impl ExpertData {
 pub struct PhaseTimes {
     pub rollout: f64,
     pub cost: f64,
+    /// The policy step, with the SVGD steps running beside it.
     pub policy: f64,
+    /// The SVGD steps on their own thread.
     pub discriminator: f64,
 }
 
@@ -172,7 +179,11 @@ pub struct Trainer {
     pub agent: Agent,
     pub disc: Discriminator,
     sampler: Sampler,
+    /// Draws for the policy step (value-fitting minibatches).
     rng: ChaCha8Rng,
+    /// Draws for the discriminator steps (expert pairs); separate so that the two steps can
+    /// run at once and still be reproducible.
+    disc_rng: ChaCha8Rng,
     expert: ExpertData,
     pub iteration: usize,
     pub env_steps: usize,
@@ -206,7 +217,9 @@ impl Trainer {
         let disc = Discriminator::new(spec.obs_dim, spec.act_dim, config.disc.clone(), DType::F32, &mut rng)?;
         let sampler = Sampler::new(task, config.n_envs, workers, seed)?;
         let expert = ExpertData::new(demos, config.expert_subsample);
+        let disc_rng = ChaCha8Rng::seed_from_u64(seed ^ 0xd15c_0000_0000_0000);
         Ok(Self {
+            disc_rng,
             task,
             config,
             agent,
@@ -234,25 +247,35 @@ impl Trainer {
         // Line 4: the policy step on the predictive cost of the current particles.
         let cost = self.disc.predictive_cost(&rollout.obs, &rollout.actions)?;
         times.cost = clock.elapsed().as_secs_f64() - times.rollout;
-        let update = self.agent.update(&rollout, &cost.reward(), &mut self.rng)?;
-        times.policy = clock.elapsed().as_secs_f64() - times.rollout - times.cost;
 
-        // Lines 6–11: SVGD steps of the particles on this iteration's agent pairs.
+        // Lines 6–11: SVGD steps of the particles on this iteration's agent pairs. They need
+        // only the rollout and the particles that scored it, so they run beside the policy step.
         let n = rollout.len();
         let segments = rollout.segments();
-        let agent_pairs = Pairs { obs: &rollout.obs, actions: &rollout.actions, segments: &segments };
-        let mut disc = DiscStats::default();
-        for step in 0..self.config.disc.updates {
-            let (eo, ea, es) =
-                self.expert.draw(n, self.config.disc.likelihood, spec.obs_dim, spec.act_dim, &mut self.rng);
-            if step == 0 {
-                self.disc.update_norm(&rollout.obs, &rollout.actions);
-                self.disc.update_norm(&eo, &ea);
-            }
-            disc = self.disc.svgd_step(&agent_pairs, &Pairs { obs: &eo, actions: &ea, segments: &es })?;
-        }
-
-        times.discriminator = clock.elapsed().as_secs_f64() - times.rollout - times.cost - times.policy;
+        let (agent, rng) = (&mut self.agent, &mut self.rng);
+        let (disc, disc_rng, expert, config) = (&mut self.disc, &mut self.disc_rng, &self.expert, &self.config);
+        let (update, disc_result) = std::thread::scope(|scope| {
+            let svgd = scope.spawn(|| -> Result<(DiscStats, f64)> {
+                let start = Instant::now();
+                let agent_pairs = Pairs { obs: &rollout.obs, actions: &rollout.actions, segments: &segments };
+                let mut stats = DiscStats::default();
+                for step in 0..config.disc.updates {
+                    let (eo, ea, es) = expert.draw(n, config.disc.likelihood, spec.obs_dim, spec.act_dim, disc_rng);
+                    if step == 0 {
+                        disc.update_norm(&rollout.obs, &rollout.actions);
+                        disc.update_norm(&eo, &ea);
+                    }
+                    stats = disc.svgd_step(&agent_pairs, &Pairs { obs: &eo, actions: &ea, segments: &es })?;
+                }
+                Ok((stats, start.elapsed().as_secs_f64()))
+            });
+            let update = agent.update(&rollout, &cost.reward(), rng);
+            (update, svgd.join().expect("the SVGD thread panicked"))
+        });
+        let update = update?;
+        let (disc, disc_s) = disc_result?;
+        times.policy = clock.elapsed().as_secs_f64() - times.rollout - times.cost;
+        times.discriminator = disc_s;
         self.iteration += 1;
         self.env_steps += n;
         let stats = IterationStats {
@@ -266,6 +289,14 @@ impl Trainer {
         };
         self.last_rollout = Some(rollout);
         Ok(stats)
+    }
+
+    /// Mean true return of the deterministic policy over `episodes` episodes, from fixed seeds
+    /// (so that every evaluation of a run sees the same starts).
+    pub fn evaluate(&self, episodes: usize) -> Result<f64> {
+        let actor = crate::eval::PolicyActor { policy: self.agent.policy_weights()?, norm: self.agent.obs_norm.clone() };
+        let r = crate::eval::evaluate(self.task, &actor, episodes, 1_000_000, false, 1).map_err(anyhow::Error::msg)?;
+        Ok(r.mean)
     }
 
     /// The rollout of the latest iteration.
@@ -304,6 +335,7 @@ impl Trainer {
         ckpt.set_meta("seed", self.seed);
         ckpt.set_meta("wall_s", self.wall_s);
         ckpt.set_meta("rng_word_pos", self.rng.get_word_pos());
+        ckpt.set_meta("disc_rng_word_pos", self.disc_rng.get_word_pos());
         ckpt.set_meta("sampler_rng_word_pos", self.sampler.rng().get_word_pos());
         Ok(ckpt)
     }
@@ -364,6 +396,7 @@ impl Trainer {
         }
         t.sampler.vec_env.restore(&snapshots)?;
         t.rng.set_word_pos(meta("rng_word_pos")?.parse()?);
+        t.disc_rng.set_word_pos(meta("disc_rng_word_pos")?.parse()?);
         let mut sampler_rng = t.sampler.rng().clone();
         sampler_rng.set_word_pos(meta("sampler_rng_word_pos")?.parse()?);
         t.sampler.set_rng(sampler_rng);
@@ -418,9 +451,11 @@ pub fn train(
     while trainer.iteration < end {
         let s = trainer.iterate()?;
         trainer.wall_s = wall_before + start.elapsed().as_secs_f64();
+        let checkpointing = trainer.iteration % trainer.config.checkpoint_every == 0 || trainer.iteration == end;
+        let eval_return = if checkpointing { trainer.evaluate(CURVE_EPISODES)? } else { f64::NAN };
         writeln!(
             metrics,
-            "{},{},{:.3},{:.3},{:.5},{:.6},{:.4},{:.5},{},{:.4},{:.4}",
+            "{},{},{:.3},{:.3},{:.5},{:.6},{:.4},{:.5},{},{:.4},{:.4},{:.3}",
             trainer.iteration,
             trainer.env_steps,
             trainer.wall_s,
@@ -431,11 +466,12 @@ pub fn train(
             s.cost_disagreement,
             s.episodes,
             s.disc.expert_accuracy,
-            s.disc.agent_accuracy
+            s.disc.agent_accuracy,
+            eval_return
         )?;
         bar.set_message(format!("return {:.1}", s.mean_return));
         bar.inc(1);
-        if trainer.iteration % trainer.config.checkpoint_every == 0 || trainer.iteration == end {
+        if checkpointing {
             metrics.flush()?;
             let ckpt = trainer.checkpoint()?;
             ckpt.save(&opts.out.join(format!("ckpt-{}.safetensors", trainer.iteration)))?;

@@ -39,8 +39,18 @@ impl Linear {
 
 impl Module for Linear {
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        x.matmul(&self.weight.as_tensor().t()?)?.broadcast_add(self.bias.as_tensor())
+        add_bias(&x.matmul(&self.weight.as_tensor().t()?)?, &self.bias.as_tensor().unsqueeze(0)?)
     }
+}
+
+/// `h + b` with `b` (`[…, 1, out]`) repeated over the rows of `h` (`[…, rows, out]`), as the
+/// product of a column of ones with `b`. candle's broadcast add, and above all the sum over rows
+/// that its backward pass needs, take a strided path several times slower than these matmuls.
+pub fn add_bias(h: &Tensor, b: &Tensor) -> Result<Tensor> {
+    let mut ones_shape = h.dims().to_vec();
+    *ones_shape.last_mut().expect("a bias is added to a matrix") = 1;
+    let ones = Tensor::ones(ones_shape, h.dtype(), h.device())?;
+    h + ones.matmul(b)?
 }
 
 /// Linear layers with tanh between them and a linear output.

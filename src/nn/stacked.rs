@@ -66,7 +66,7 @@ impl StackedMlp {
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let mut h = x.clone();
         for (i, (w, b)) in self.layers.iter().enumerate() {
-            h = h.matmul(&w.as_tensor().transpose(1, 2)?)?.broadcast_add(b.as_tensor())?;
+            h = super::mlp::add_bias(&h.matmul(&w.as_tensor().transpose(1, 2)?)?, b.as_tensor())?;
             if i + 1 < self.layers.len() {
                 h = super::tanh::tanh(&h)?;
             }

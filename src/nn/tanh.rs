@@ -1,10 +1,11 @@
 //! tanh as one custom candle op. candle's built-in tanh calls libm per element (about 20 ns
 //! each here, several times the matmul before it); in f32 this evaluates a rational minimax
 //! approximation that the compiler vectorises. f64 keeps libm's exact tanh, so the F64 checks
-//! against finite differences stay exact. The backward pass, 1 − tanh², is built from candle
-//! ops on the output, so it can itself be differentiated (double backprop for the FVP).
+//! against finite differences stay exact. The backward pass, g·(1 − tanh²), is one
+//! fused op whose own backward is made of candle ops, so it can itself be differentiated
+//! (double backprop for the FVP).
 
-use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
+use candle_core::{CpuStorage, CustomOp1, CustomOp2, Layout, Result, Shape, Tensor};
 
 struct Tanh;
 
@@ -51,7 +52,39 @@ impl CustomOp1 for Tanh {
     }
 
     fn bwd(&self, _arg: &Tensor, res: &Tensor, grad_res: &Tensor) -> Result<Option<Tensor>> {
-        Ok(Some(grad_res.mul(&(res.sqr()?.neg()? + 1.0)?)?))
+        Ok(Some(grad_res.contiguous()?.apply_op2(&res.contiguous()?, TanhGrad)?))
+    }
+}
+
+/// g·(1 − y²) for upstream gradient g and output y, in one pass over memory. Its own backward
+/// (needed by double backprop) is built from candle ops: ∂/∂g = 1 − y², ∂/∂y = −2·y·g.
+struct TanhGrad;
+
+impl CustomOp2 for TanhGrad {
+    fn name(&self) -> &'static str {
+        "zoo-tanh-grad"
+    }
+
+    fn cpu_fwd(&self, g: &CpuStorage, gl: &Layout, y: &CpuStorage, yl: &Layout) -> Result<(CpuStorage, Shape)> {
+        let err = || candle_core::Error::Msg("zoo-tanh-grad needs contiguous tensors of one dtype".into());
+        let (gs, ge) = gl.contiguous_offsets().ok_or_else(err)?;
+        let (ys, ye) = yl.contiguous_offsets().ok_or_else(err)?;
+        let out = match (g, y) {
+            (CpuStorage::F32(g), CpuStorage::F32(y)) => {
+                CpuStorage::F32(g[gs..ge].iter().zip(&y[ys..ye]).map(|(g, y)| g * (1.0 - y * y)).collect())
+            }
+            (CpuStorage::F64(g), CpuStorage::F64(y)) => {
+                CpuStorage::F64(g[gs..ge].iter().zip(&y[ys..ye]).map(|(g, y)| g * (1.0 - y * y)).collect())
+            }
+            _ => return Err(err()),
+        };
+        Ok((out, gl.shape().clone()))
+    }
+
+    fn bwd(&self, g: &Tensor, y: &Tensor, _res: &Tensor, grad_res: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>)> {
+        let d_g = grad_res.mul(&(y.sqr()?.neg()? + 1.0)?)?;
+        let d_y = (grad_res.mul(y)?.mul(g)? * -2.0)?;
+        Ok((Some(d_g), Some(d_y)))
     }
 }
 
