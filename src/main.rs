@@ -53,7 +53,8 @@ struct TrainArgs {
     /// Agent pairs per iteration (default: the algorithm's preset).
     #[arg(long)]
     batch: Option<usize>,
-    /// Demonstrations (default: the shipped checkpoints/experts/<env>-demos.safetensors).
+    /// Demonstrations: zoo's safetensors, or baselines-style .npz (obs, acs, ep_rets)
+    /// (default: the shipped checkpoints/experts/<env>-demos.safetensors).
     #[arg(long)]
     demos: Option<PathBuf>,
     /// Use only the first N demonstration trajectories.
@@ -303,7 +304,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let task = envs::task_by_name(&args.env)?;
             let spec = task.spec();
             let demos_path = args.demos.unwrap_or_else(|| shipped_demos(spec.name));
-            let mut demos = Demonstrations::load(&demos_path)
+            let mut demos = Demonstrations::load_for(&demos_path, spec.id)
                 .context("loading demonstrations (record some with `zoo demos`, or pass --demos)")?;
             if let Some(n) = args.trajectories {
                 demos = demos.first_trajectories(n)?;

@@ -336,3 +336,31 @@ fn short_gail_run_on_hopper_raises_the_true_return() {
     println!("true return over 10 stochastic episodes: {before:.1} -> {after:.1}");
     assert!(after > 2.0 * before && after > before + 50.0, "{before} -> {after}");
 }
+
+/// baselines-style `.npz` expert data imports with its padding skipped, stored or compressed.
+#[test]
+fn baselines_npz_imports() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
+    for file in ["baselines-hopper-padded.npz", "baselines-hopper-flat.npz"] {
+        let d = Demonstrations::load_for(&dir.join(file), "hopper").unwrap();
+        assert_eq!(d.env, "Hopper-v5");
+        assert_eq!(d.episode_lengths, vec![5, 3], "{file}");
+        assert_eq!(d.episode_returns, vec![3500.5, 1200.25]);
+        assert_eq!(d.obs.len(), 8 * 11);
+        for (i, v) in d.obs.iter().enumerate() {
+            assert!((v - i as f64 / 100.0).abs() < 1e-6, "{file}: obs[{i}] = {v}");
+        }
+        for (i, v) in d.actions.iter().enumerate() {
+            assert!((v + i as f64 / 100.0).abs() < 1e-6, "{file}: acs[{i}] = {v}");
+        }
+    }
+    // Wrong task dimensions and a truncated archive get clear errors.
+    let err = Demonstrations::load_for(&dir.join("baselines-hopper-padded.npz"), "walker2d").unwrap_err();
+    assert!(format!("{err:#}").contains("do not end in (17) and (6)"), "{err:#}");
+    let bytes = std::fs::read(dir.join("baselines-hopper-flat.npz")).unwrap();
+    let cut = scratch("npz").join("cut.npz");
+    std::fs::create_dir_all(cut.parent().unwrap()).unwrap();
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let err = Demonstrations::load_for(&cut, "hopper").unwrap_err();
+    assert!(format!("{err:#}").contains("truncated or corrupt"), "{err:#}");
+}

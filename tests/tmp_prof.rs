@@ -1,8 +1,8 @@
 use candle_core::DType;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use zoo::imitation::discriminator::{DiscConfig, Discriminator, Pairs};
 use std::time::Instant;
+use zoo::imitation::discriminator::{DiscConfig, Discriminator, Pairs};
 #[test]
 fn prof() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
@@ -25,6 +25,13 @@ fn prof() {
         let t4 = t.elapsed().as_secs_f64();
         d.nets.set_particles(&parts).unwrap();
         let t5 = t.elapsed().as_secs_f64();
-        println!("objective {:.1} backward {:.1} extract {:.1} svgd {:.1} set {:.1} ms", t1*1e3, (t2-t1)*1e3, (t3-t2)*1e3, (t4-t3)*1e3, (t5-t4)*1e3);
+        println!(
+            "objective {:.1} backward {:.1} extract {:.1} svgd {:.1} set {:.1} ms",
+            t1 * 1e3,
+            (t2 - t1) * 1e3,
+            (t3 - t2) * 1e3,
+            (t4 - t3) * 1e3,
+            (t5 - t4) * 1e3
+        );
     }
 }

@@ -129,12 +129,29 @@ impl Demonstrations {
         Ok(())
     }
 
-    /// Loads our safetensors format, or a baselines-style `.npz` (`obs`, `acs`, `ep_rets`, …).
+    /// Loads our safetensors format, or (for a path ending in `.npz`) baselines-style expert data
+    /// of the task `env` (see [`super::npz`]).
+    pub fn load_for(path: &Path, env: &str) -> Result<Self> {
+        if path.extension().is_some_and(|e| e == "npz") {
+            let spec = crate::envs::task_by_name(env)?.spec();
+            let (obs, actions, episode_lengths, episode_returns) =
+                super::npz::baselines_trajectories(path, spec.obs_dim, spec.act_dim)?;
+            return Ok(Self {
+                env: spec.id.to_string(),
+                obs_dim: spec.obs_dim,
+                act_dim: spec.act_dim,
+                obs,
+                actions,
+                episode_lengths,
+                episode_returns,
+            });
+        }
+        Self::load(path)
+    }
+
+    /// Loads our safetensors format.
     pub fn load(path: &Path) -> Result<Self> {
         let shown = path.display().to_string();
-        if path.extension().is_some_and(|e| e == "npz") {
-            bail!("{shown}: .npz import is not supported yet; convert it to zoo's safetensors demos");
-        }
         let file = Checkpoint::load_as(path, FORMAT)?;
         let env = file.meta("env").context("demonstrations without env")?.to_string();
         let task = crate::envs::task_by_name(&env)?;

@@ -182,7 +182,8 @@ impl Discriminator {
         // Both sets of pairs go through the particles in one batched pass.
         let na = agent.obs.len() / self.obs_dim;
         let ne = expert.obs.len() / self.obs_dim;
-        let inputs = Tensor::cat(&[self.inputs(agent.obs, agent.actions)?, self.inputs(expert.obs, expert.actions)?], 0)?;
+        let inputs =
+            Tensor::cat(&[self.inputs(agent.obs, agent.actions)?, self.inputs(expert.obs, expert.actions)?], 0)?;
         let all = self.logits(&inputs)?;
         let (la, le) = (all.narrow(1, 0, na)?, all.narrow(1, na, ne)?);
         // log D on agent pairs, log(1 − D) on expert pairs: per pair, [K, B].

@@ -4,6 +4,7 @@
 pub mod bc;
 pub mod demos;
 pub mod discriminator;
+pub mod npz;
 pub mod svgd;
 pub mod trainer;
 

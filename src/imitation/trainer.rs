@@ -294,7 +294,8 @@ impl Trainer {
     /// Mean true return of the deterministic policy over `episodes` episodes, from fixed seeds
     /// (so that every evaluation of a run sees the same starts).
     pub fn evaluate(&self, episodes: usize) -> Result<f64> {
-        let actor = crate::eval::PolicyActor { policy: self.agent.policy_weights()?, norm: self.agent.obs_norm.clone() };
+        let actor =
+            crate::eval::PolicyActor { policy: self.agent.policy_weights()?, norm: self.agent.obs_norm.clone() };
         let r = crate::eval::evaluate(self.task, &actor, episodes, 1_000_000, false, 1).map_err(anyhow::Error::msg)?;
         Ok(r.mean)
     }

@@ -81,7 +81,13 @@ impl CustomOp2 for TanhGrad {
         Ok((out, gl.shape().clone()))
     }
 
-    fn bwd(&self, g: &Tensor, y: &Tensor, _res: &Tensor, grad_res: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>)> {
+    fn bwd(
+        &self,
+        g: &Tensor,
+        y: &Tensor,
+        _res: &Tensor,
+        grad_res: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>)> {
         let d_g = grad_res.mul(&(y.sqr()?.neg()? + 1.0)?)?;
         let d_y = (grad_res.mul(y)?.mul(g)? * -2.0)?;
         Ok((Some(d_g), Some(d_y)))
