@@ -5,10 +5,11 @@
 mujoco:
 	./scripts/fetch-mujoco.sh
 
-# The main job.
+# The main job: a short BGAIL training on Hopper from the shipped demonstrations, then its
+# evaluation over 50 trajectories.
 main: mujoco
-	cargo run --release -- bench env --env hopper
-	cargo run --release -- bench env --env humanoid --steps 5000
+	cargo run --release -- train --env hopper --algo bgail --iters 300 --out checkpoints/runs/main
+	cargo run --release -- eval --checkpoint checkpoints/runs/main/last.safetensors --episodes 50
 
 # The whole test suite, built with optimisation.
 test: mujoco

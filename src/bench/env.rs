@@ -121,8 +121,8 @@ pub fn bench_env(
     })
 }
 
-/// Seconds a bare `mj_step` × frame-skip loop takes over a rollout's steps, on one thread: the
-/// same actions (clipped, as the env got them), from the rollout's first states.
+/// Seconds a bare `mj_step` × frame-skip loop takes over a rollout's steps, on one thread, with
+/// the actions the env applied.
 pub fn bare_physics_seconds(task: &'static dyn Task, rollout: &crate::rl::Rollout) -> Result<f64, EnvError> {
     let env = MujocoEnv::new(task)?;
     let spec = env.spec();

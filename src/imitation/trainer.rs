@@ -245,7 +245,7 @@ impl Trainer {
         times.rollout = clock.elapsed().as_secs_f64();
 
         // Line 4: the policy step on the predictive cost of the current particles.
-        let cost = self.disc.predictive_cost(&rollout.obs, &rollout.actions)?;
+        let cost = self.disc.predictive_cost(&rollout.obs, &rollout.applied_actions)?;
         times.cost = clock.elapsed().as_secs_f64() - times.rollout;
 
         // Lines 6–11: SVGD steps of the particles on this iteration's agent pairs. They need
@@ -257,12 +257,12 @@ impl Trainer {
         let (update, disc_result) = std::thread::scope(|scope| {
             let svgd = scope.spawn(|| -> Result<(DiscStats, f64)> {
                 let start = Instant::now();
-                let agent_pairs = Pairs { obs: &rollout.obs, actions: &rollout.actions, segments: &segments };
+                let agent_pairs = Pairs { obs: &rollout.obs, actions: &rollout.applied_actions, segments: &segments };
                 let mut stats = DiscStats::default();
                 for step in 0..config.disc.updates {
                     let (eo, ea, es) = expert.draw(n, config.disc.likelihood, spec.obs_dim, spec.act_dim, disc_rng);
                     if step == 0 {
-                        disc.update_norm(&rollout.obs, &rollout.actions);
+                        disc.update_norm(&rollout.obs, &rollout.applied_actions);
                         disc.update_norm(&eo, &ea);
                     }
                     stats = disc.svgd_step(&agent_pairs, &Pairs { obs: &eo, actions: &ea, segments: &es })?;

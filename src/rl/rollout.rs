@@ -16,8 +16,11 @@ pub struct Rollout {
     pub act_dim: usize,
     /// Raw observations the actions were taken in.
     pub obs: Vec<f64>,
-    /// The sampled actions (the env got them clipped to its bounds).
+    /// The sampled actions, whose log-probabilities the policy step needs.
     pub actions: Vec<f64>,
+    /// The actions as the env applied them: clipped to its bounds. This is the behaviour a
+    /// discriminator compares with the expert's (recorded the same way).
+    pub applied_actions: Vec<f64>,
     /// The env's own rewards.
     pub rewards: Vec<f64>,
     pub terminated: Vec<bool>,
@@ -111,6 +114,7 @@ impl Sampler {
             act_dim,
             obs: Vec::with_capacity(total * obs_dim),
             actions: Vec::with_capacity(total * act_dim),
+            applied_actions: Vec::with_capacity(total * act_dim),
             rewards: Vec::with_capacity(total),
             terminated: Vec::with_capacity(total),
             truncated: Vec::with_capacity(total),
@@ -130,6 +134,7 @@ impl Sampler {
             }
             debug_assert_eq!(r.actions.len() - start, n * act_dim);
             let results = self.vec_env.step(&clipped)?.to_vec();
+            r.applied_actions.extend_from_slice(&clipped);
             for (i, s) in results.iter().enumerate() {
                 r.rewards.push(s.reward);
                 r.terminated.push(s.terminated);
