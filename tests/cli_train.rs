@@ -94,21 +94,25 @@ fn train_writes_metrics_and_checkpoints_then_eval_aggregates_runs() {
 
 #[test]
 fn train_rejects_bad_arguments() {
-    let (code, _, stderr) = zoo(&["train", "--env", "cartpole"]);
+    let (code, _, stderr) = zoo(&["train", "--env", "cartpole", "--out", "/nonexistent/never-written"]);
     assert_eq!(code, 1);
     assert!(stderr.contains("unknown environment 'cartpole'"), "{stderr}");
-    let (code, _, stderr) = zoo(&["train", "--particles", "0", "--iters", "1"]);
+    let unused = scratch("refused");
+    let unused = unused.to_str().unwrap();
+    let (code, _, stderr) = zoo(&["train", "--particles", "0", "--iters", "1", "--out", unused]);
     assert_eq!(code, 1);
     assert!(stderr.contains("--particles must be at least 1"), "{stderr}");
-    let (code, _, stderr) = zoo(&["train", "--demos", "/nonexistent/demos.safetensors"]);
+    let (code, _, stderr) = zoo(&["train", "--demos", "/nonexistent/demos.safetensors", "--out", unused]);
     assert_eq!(code, 1);
     assert!(stderr.contains("loading demonstrations"), "{stderr}");
     // Walker2d with Hopper's demonstrations.
     let hopper_demos = Path::new(env!("CARGO_MANIFEST_DIR")).join("checkpoints/experts/hopper-demos.safetensors");
-    let (code, _, stderr) =
-        zoo(&["train", "--env", "walker2d", "--demos", hopper_demos.to_str().unwrap(), "--iters", "1"]);
+    let out = scratch("wrong-demos");
+    let args = ["train", "--env", "walker2d", "--demos", hopper_demos.to_str().unwrap(), "--iters", "1"];
+    let (code, _, stderr) = zoo(&[&args[..], &["--out", out.to_str().unwrap()]].concat());
     assert_eq!(code, 1);
     assert!(stderr.contains("demonstrations are of Hopper-v5"), "{stderr}");
+    assert!(!out.exists(), "a refused run must not leave its output folder");
 }
 
 #[test]

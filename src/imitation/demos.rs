@@ -134,16 +134,15 @@ impl Demonstrations {
     pub fn load_for(path: &Path, env: &str) -> Result<Self> {
         if path.extension().is_some_and(|e| e == "npz") {
             let spec = crate::envs::task_by_name(env)?.spec();
-            let (obs, actions, episode_lengths, episode_returns) =
-                super::npz::baselines_trajectories(path, spec.obs_dim, spec.act_dim)?;
+            let t = super::npz::baselines_trajectories(path, spec.obs_dim, spec.act_dim)?;
             return Ok(Self {
                 env: spec.id.to_string(),
                 obs_dim: spec.obs_dim,
                 act_dim: spec.act_dim,
-                obs,
-                actions,
-                episode_lengths,
-                episode_returns,
+                obs: t.obs,
+                actions: t.actions,
+                episode_lengths: t.lengths,
+                episode_returns: t.returns,
             });
         }
         Self::load(path)

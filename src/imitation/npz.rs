@@ -77,12 +77,17 @@ pub fn read_npz(path: &Path) -> Result<BTreeMap<String, NpyArray>> {
     Ok(out)
 }
 
-/// Trajectories from a baselines-style archive: (obs, actions, lengths, returns).
-pub fn baselines_trajectories(
-    path: &Path,
-    obs_dim: usize,
-    act_dim: usize,
-) -> Result<(Vec<f64>, Vec<f64>, Vec<usize>, Vec<f64>)> {
+/// Expert trajectories read from an archive, concatenated.
+pub struct Trajectories {
+    pub obs: Vec<f64>,
+    pub actions: Vec<f64>,
+    pub lengths: Vec<usize>,
+    /// NaN where the archive holds no `ep_rets`.
+    pub returns: Vec<f64>,
+}
+
+/// Trajectories from a baselines-style archive.
+pub fn baselines_trajectories(path: &Path, obs_dim: usize, act_dim: usize) -> Result<Trajectories> {
     let shown = path.display().to_string();
     let arrays = read_npz(path)?;
     let get = |k: &str| arrays.get(k).with_context(|| format!("{shown} has no '{k}' array"));
@@ -128,5 +133,5 @@ pub fn baselines_trajectories(
     if let Some(i) = obs_out.iter().chain(&acs_out).position(|v| !v.is_finite()) {
         bail!("{shown}: non-finite value in obs/acs at flat index {i}");
     }
-    Ok((obs_out, acs_out, lengths, returns))
+    Ok(Trajectories { obs: obs_out, actions: acs_out, lengths, returns })
 }

@@ -431,17 +431,19 @@ pub fn train(
     config: ImitationConfig,
     opts: &TrainOptions,
 ) -> Result<PathBuf> {
-    std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
     let last = opts.out.join("last.safetensors");
     let metrics_path = opts.out.join("metrics.csv");
+    // The trainer checks its inputs first, so a refused run leaves no output folder behind.
     let mut trainer = if opts.resume && last.exists() {
         let ckpt = Checkpoint::load(&last)?;
         let t = Trainer::resume(&ckpt, &last.display().to_string(), demos, opts.workers)?;
         crate::rl::expert::truncate_metrics(&metrics_path, t.iteration, METRICS_HEADER)?;
         t
     } else {
+        let t = Trainer::new(task, demos, config, opts.seed, opts.workers)?;
+        std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
         std::fs::write(&metrics_path, format!("{METRICS_HEADER}\n"))?;
-        Trainer::new(task, demos, config, opts.seed, opts.workers)?
+        t
     };
     let total = trainer.config.iterations;
     let end = opts.stop_after.map_or(total, |s| s.min(total));
