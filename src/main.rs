@@ -159,6 +159,23 @@ enum BenchCommand {
     Trpo(BenchTrpoArgs),
     /// One whole GAIL/BGAIL iteration against the bare physics time of its steps.
     Iteration(BenchIterationArgs),
+    /// One SVGD step of K batched particles against K separate gradient computations.
+    Svgd(BenchSvgdArgs),
+}
+
+#[derive(Args)]
+struct BenchSvgdArgs {
+    #[arg(long, default_value = "hopper")]
+    env: String,
+    #[arg(long, default_value_t = 5)]
+    particles: usize,
+    /// Agent pairs (and as many expert pairs) per step.
+    #[arg(long, default_value_t = 1000)]
+    pairs: usize,
+    #[arg(long, default_value_t = 7)]
+    repeats: usize,
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -418,6 +435,32 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 demos.len(),
                 args.out.display()
             );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bench(BenchCommand::Svgd(args)) => {
+            let spec = envs::task_by_name(&args.env)?.spec();
+            anyhow::ensure!(args.particles >= 1 && args.pairs >= 1, "--particles and --pairs must be at least 1");
+            let b = zoo::bench::svgd::bench_svgd(
+                spec.obs_dim,
+                spec.act_dim,
+                args.particles,
+                args.pairs,
+                args.repeats.max(1),
+            )?;
+            println!("{}: SVGD step, K = {}, {} agent + {} expert pairs:", spec.id, b.particles, b.pairs, b.pairs);
+            println!(
+                "  batched particles   {:>8.1} ms per step ({:.1} steps/s)",
+                1e3 * b.batched_step_s,
+                b.steps_per_s
+            );
+            println!(
+                "  K separate grads    {:>8.1} ms  ({:.2}x the batched step)",
+                1e3 * b.separate_grads_s,
+                b.ratio_separate_to_batched
+            );
+            if args.json {
+                println!("{}", serde_json::to_string(&b)?);
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench(BenchCommand::Iteration(args)) => {

@@ -111,3 +111,15 @@ fn bench_env_prints_a_json_line() {
     assert_eq!(code, 1);
     assert!(stderr.contains("unknown environment 'cartpole'"), "{stderr}");
 }
+
+#[test]
+fn bench_svgd_prints_a_json_line() {
+    let (code, stdout, stderr) = zoo(&["bench", "svgd", "--pairs", "50", "--repeats", "1", "--json"]);
+    assert_eq!(code, 0, "{stderr}");
+    let last: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    assert_eq!(last["bench"], "svgd");
+    assert_eq!(last["particles"], 5);
+    assert!(
+        last["batched_step_s"].as_f64().unwrap() > 0.0 && last["ratio_separate_to_batched"].as_f64().unwrap() > 0.0
+    );
+}

@@ -3,6 +3,7 @@
 
 pub mod env;
 pub mod iteration;
+pub mod svgd;
 pub mod trpo;
 
 use std::time::Instant;
