@@ -12,3 +12,4 @@ pub mod imitation;
 pub mod nn;
 pub mod preset;
 pub mod rl;
+pub mod server;

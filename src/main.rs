@@ -31,6 +31,8 @@ enum Command {
     Eval(EvalArgs),
     /// Record demonstrations from a checkpoint's policy.
     Demos(DemosArgs),
+    /// Serve the checkpoints of a folder over HTTP (/act, /cost, /models, /healthz).
+    Serve(ServeArgs),
     /// Throughput benchmarks, each with its same-run reference.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -95,7 +97,7 @@ struct ExpertArgs {
 }
 
 #[derive(Args)]
-#[command(group(clap::ArgGroup::new("what").required(true).args(["checkpoint", "runs"])))]
+#[command(group(clap::ArgGroup::new("what").required(true).args(["checkpoint", "runs", "server"])))]
 struct EvalArgs {
     /// One checkpoint to evaluate.
     #[arg(long)]
@@ -104,6 +106,12 @@ struct EvalArgs {
     /// (the 3rd best of 5, as in the paper's Table 1) is reported.
     #[arg(long, num_args = 1..)]
     runs: Vec<PathBuf>,
+    /// A `zoo serve` to ask for actions (http://host:port); needs --model.
+    #[arg(long, requires = "model")]
+    server: Option<String>,
+    /// The served model's name (see GET /models).
+    #[arg(long, requires = "server")]
+    model: Option<String>,
     #[arg(long, default_value_t = 50)]
     episodes: usize,
     /// Episode j starts from reset(seed + j).
@@ -133,6 +141,18 @@ struct DemosArgs {
     stochastic: bool,
     #[arg(long)]
     out: PathBuf,
+}
+
+#[derive(Args)]
+struct ServeArgs {
+    /// The folder whose checkpoints are served: DIR/<name>.safetensors and DIR/<name>/last.safetensors.
+    #[arg(long, default_value = "checkpoints")]
+    checkpoints: PathBuf,
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    addr: std::net::SocketAddr,
+    /// Largest request body in bytes.
+    #[arg(long, default_value_t = 4 << 20)]
+    body_limit: usize,
 }
 
 #[derive(Subcommand)]
@@ -377,6 +397,48 @@ fn run(cli: Cli) -> Result<ExitCode> {
             };
             let last = zoo::rl::expert::train_expert(task, &preset.expert, &opts)?;
             println!("expert checkpoint: {}", last.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Serve(args) => {
+            let registry = std::sync::Arc::new(zoo::server::Registry::open(&args.checkpoints)?);
+            for m in registry.list() {
+                println!("serving {} ({} {}, K = {})", m.name, m.env, m.algorithm, m.particles);
+            }
+            let config =
+                zoo::server::ServerConfig { addr: args.addr, body_limit: args.body_limit, ..Default::default() };
+            let runtime = tokio::runtime::Runtime::new()?;
+            runtime.block_on(async {
+                let listener = tokio::net::TcpListener::bind(config.addr)
+                    .await
+                    .with_context(|| format!("cannot listen on {}", config.addr))?;
+                println!("listening on http://{}", listener.local_addr()?);
+                zoo::server::serve(registry, config, listener).await?;
+                anyhow::Ok(())
+            })?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Eval(args) if args.server.is_some() => {
+            let (url, name) = (args.server.unwrap(), args.model.expect("clap requires --model with --server"));
+            anyhow::ensure!(!args.stochastic, "evaluation over HTTP uses the server's mean actions; drop --stochastic");
+            let mut client = zoo::server::client::HttpClient::new(&url)?;
+            let (_, listing) = client.get_json("/models")?;
+            let env = listing["models"]
+                .as_array()
+                .and_then(|ms| ms.iter().find(|m| m["name"] == name.as_str()))
+                .and_then(|m| m["env"].as_str())
+                .with_context(|| format!("{url} serves no model {name:?}"))?
+                .to_string();
+            let task = envs::task_by_name(&env)?;
+            let actor = zoo::server::client::HttpActor::new(&url, &name)?;
+            let r = zoo::eval::evaluate(task, &actor, args.episodes, args.seed, false, args.workers)
+                .map_err(anyhow::Error::msg)?;
+            println!(
+                "{} ({name} over HTTP): {} episodes, return {:.2} ± {:.2} (min {:.2}, max {:.2}), mean length {:.1}",
+                r.env, r.episodes, r.mean, r.std, r.min, r.max, r.mean_length
+            );
+            if args.json {
+                println!("{}", serde_json::to_string(&r)?);
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Eval(args) if !args.runs.is_empty() => {

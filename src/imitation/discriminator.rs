@@ -250,3 +250,59 @@ fn segment_matrix(segments: &[Vec<usize>], pairs: usize, dtype: DType) -> Result
     }
     matrix(&m, pairs, segments.len(), dtype)
 }
+
+/// Checkpoint I/O: tensors `disc.<k>.l<i>.{weight,bias}`, `disc_norm.*` and `disc_adam.<k>.*`.
+impl Discriminator {
+    pub fn write_to(&self, ckpt: &mut crate::checkpoint::Checkpoint) -> Result<()> {
+        for (name, shape, data) in self.nets.named_particle_tensors()? {
+            ckpt.insert(format!("disc.{name}"), shape, data);
+        }
+        ckpt.insert_vec("disc_norm.mean", self.norm.mean.clone());
+        ckpt.insert_vec("disc_norm.var", self.norm.var.clone());
+        ckpt.insert_vec("disc_norm.count", vec![self.norm.count]);
+        for (k, adam) in self.svgd.adams.iter().enumerate() {
+            ckpt.insert_vec(format!("disc_adam.{k}.m"), adam.m.clone());
+            ckpt.insert_vec(format!("disc_adam.{k}.v"), adam.v.clone());
+            ckpt.insert_vec(format!("disc_adam.{k}.t"), vec![adam.t as f64]);
+        }
+        Ok(())
+    }
+
+    /// Rebuilds the particles written by [`Discriminator::write_to`] (with their optimiser state
+    /// when `with_optimiser`).
+    pub fn read_from(
+        ckpt: &crate::checkpoint::Checkpoint,
+        path: &str,
+        config: DiscConfig,
+        (obs_dim, act_dim): (usize, usize),
+        dtype: DType,
+        with_optimiser: bool,
+    ) -> anyhow::Result<Self> {
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+        let mut disc = Discriminator::new(obs_dim, act_dim, config, dtype, &mut rng)?;
+        let particles: Vec<Vec<f64>> = (0..disc.k())
+            .map(|k| -> anyhow::Result<Vec<f64>> {
+                let mut flat = Vec::new();
+                for (i, w) in disc.nets.sizes().windows(2).enumerate() {
+                    flat.extend_from_slice(ckpt.tensor(&format!("disc.{k}.l{i}.weight"), w[0] * w[1], path)?);
+                    flat.extend_from_slice(ckpt.tensor(&format!("disc.{k}.l{i}.bias"), w[1], path)?);
+                }
+                Ok(flat)
+            })
+            .collect::<anyhow::Result<_>>()?;
+        disc.nets.set_particles(&particles)?;
+        let d = disc.norm.dim();
+        disc.norm.mean = ckpt.tensor("disc_norm.mean", d, path)?.to_vec();
+        disc.norm.var = ckpt.tensor("disc_norm.var", d, path)?.to_vec();
+        disc.norm.count = ckpt.tensor("disc_norm.count", 1, path)?[0];
+        if with_optimiser {
+            let n = disc.nets.particle_len();
+            for (k, adam) in disc.svgd.adams.iter_mut().enumerate() {
+                adam.m = ckpt.tensor(&format!("disc_adam.{k}.m"), n, path)?.to_vec();
+                adam.v = ckpt.tensor(&format!("disc_adam.{k}.v"), n, path)?.to_vec();
+                adam.t = ckpt.tensor(&format!("disc_adam.{k}.t"), 1, path)?[0] as u64;
+            }
+        }
+        Ok(disc)
+    }
+}

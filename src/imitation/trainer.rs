@@ -309,17 +309,7 @@ impl Trainer {
     pub fn checkpoint(&self) -> Result<Checkpoint> {
         let mut ckpt = Checkpoint::new(self.task.spec().id, self.config.algo.name());
         self.agent.write_to(&mut ckpt)?;
-        for (name, shape, data) in self.disc.nets.named_particle_tensors()? {
-            ckpt.insert(format!("disc.{name}"), shape, data);
-        }
-        ckpt.insert_vec("disc_norm.mean", self.disc.norm.mean.clone());
-        ckpt.insert_vec("disc_norm.var", self.disc.norm.var.clone());
-        ckpt.insert_vec("disc_norm.count", vec![self.disc.norm.count]);
-        for (k, adam) in self.disc.svgd.adams.iter().enumerate() {
-            ckpt.insert_vec(format!("disc_adam.{k}.m"), adam.m.clone());
-            ckpt.insert_vec(format!("disc_adam.{k}.v"), adam.v.clone());
-            ckpt.insert_vec(format!("disc_adam.{k}.t"), vec![adam.t as f64]);
-        }
+        self.disc.write_to(&mut ckpt)?;
         for (i, (snap, ret, len)) in self.sampler.vec_env.snapshots().iter().enumerate() {
             ckpt.insert_vec(format!("sampler.env{i}.mujoco_state"), snap.mujoco_state.clone());
             ckpt.insert_vec(format!("sampler.env{i}.obs"), snap.obs.clone());
@@ -353,27 +343,14 @@ impl Trainer {
         let spec = task.spec();
         t.agent = Agent::read_from(ckpt, spec.obs_dim, spec.act_dim, DType::F32, path)?;
 
-        let particles: Vec<Vec<f64>> = (0..t.disc.k())
-            .map(|k| -> Result<Vec<f64>> {
-                let mut flat = Vec::new();
-                for (i, w) in t.disc.nets.sizes().windows(2).enumerate() {
-                    flat.extend_from_slice(ckpt.tensor(&format!("disc.{k}.l{i}.weight"), w[0] * w[1], path)?);
-                    flat.extend_from_slice(ckpt.tensor(&format!("disc.{k}.l{i}.bias"), w[1], path)?);
-                }
-                Ok(flat)
-            })
-            .collect::<Result<_>>()?;
-        t.disc.nets.set_particles(&particles)?;
-        let d = t.disc.norm.dim();
-        t.disc.norm.mean = ckpt.tensor("disc_norm.mean", d, path)?.to_vec();
-        t.disc.norm.var = ckpt.tensor("disc_norm.var", d, path)?.to_vec();
-        t.disc.norm.count = ckpt.tensor("disc_norm.count", 1, path)?[0];
-        let plen = t.disc.nets.particle_len();
-        for (k, adam) in t.disc.svgd.adams.iter_mut().enumerate() {
-            adam.m = ckpt.tensor(&format!("disc_adam.{k}.m"), plen, path)?.to_vec();
-            adam.v = ckpt.tensor(&format!("disc_adam.{k}.v"), plen, path)?.to_vec();
-            adam.t = ckpt.tensor(&format!("disc_adam.{k}.t"), 1, path)?[0] as u64;
-        }
+        t.disc = Discriminator::read_from(
+            ckpt,
+            path,
+            t.config.disc.clone(),
+            (spec.obs_dim, spec.act_dim),
+            DType::F32,
+            true,
+        )?;
 
         let mut snapshots = Vec::new();
         for i in 0..t.config.n_envs {
@@ -476,7 +453,8 @@ pub fn train(
         bar.inc(1);
         if checkpointing {
             metrics.flush()?;
-            let ckpt = trainer.checkpoint()?;
+            let mut ckpt = trainer.checkpoint()?;
+            ckpt.set_meta("eval_return", eval_return);
             ckpt.save(&opts.out.join(format!("ckpt-{}.safetensors", trainer.iteration)))?;
             ckpt.save(&last)?;
         }
