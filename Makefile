@@ -11,6 +11,11 @@ main: mujoco
 	cargo run --release -- train --env hopper --algo bgail --iters 300 --out checkpoints/runs/main
 	cargo run --release -- eval --checkpoint checkpoints/runs/main/last.safetensors --episodes 50
 
+# A Python with numpy and safetensors, for the test of the README's numpy recipe only.
+.venv-interop/bin/python:
+	python3 -m venv .venv-interop
+	.venv-interop/bin/pip install --quiet numpy safetensors
+
 # The whole test suite, built with optimisation.
-test: mujoco
-	cargo test --release
+test: mujoco .venv-interop/bin/python
+	ZOO_PYTHON=$(CURDIR)/.venv-interop/bin/python cargo test --release

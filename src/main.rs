@@ -181,6 +181,22 @@ enum BenchCommand {
     Iteration(BenchIterationArgs),
     /// One SVGD step of K batched particles against K separate gradient computations.
     Svgd(BenchSvgdArgs),
+    /// /act requests per second and latency on loopback, batch 1 and 64, concurrent clients.
+    Serve(BenchServeArgs),
+}
+
+#[derive(Args)]
+struct BenchServeArgs {
+    /// The checkpoint served (default: the shipped Hopper expert).
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
+    #[arg(long, default_value_t = 4)]
+    clients: usize,
+    /// Seconds of load per batch size.
+    #[arg(long, default_value_t = 3.0)]
+    seconds: f64,
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -497,6 +513,25 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 demos.len(),
                 args.out.display()
             );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bench(BenchCommand::Serve(args)) => {
+            anyhow::ensure!(args.clients >= 1 && args.seconds > 0.0, "--clients and --seconds must be positive");
+            let checkpoint = args.checkpoint.unwrap_or_else(|| {
+                let relative = PathBuf::from("checkpoints/experts/hopper.safetensors");
+                if relative.exists() { relative } else { PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(relative) }
+            });
+            let b = zoo::bench::serve::bench_serve(&checkpoint, args.clients, args.seconds)?;
+            println!("{} /act on loopback, {} keep-alive clients:", b.env, b.clients);
+            for f in [&b.batch_1, &b.batch_64] {
+                println!(
+                    "  batch {:>3}: {:>8.0} req/s, p50 {:.3} ms, p99 {:.3} ms ({} requests)",
+                    f.batch, f.req_per_s, f.p50_ms, f.p99_ms, f.requests
+                );
+            }
+            if args.json {
+                println!("{}", serde_json::to_string(&b)?);
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench(BenchCommand::Svgd(args)) => {

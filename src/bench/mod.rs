@@ -3,6 +3,7 @@
 
 pub mod env;
 pub mod iteration;
+pub mod serve;
 pub mod svgd;
 pub mod trpo;
 
