@@ -264,6 +264,14 @@ struct BenchEnvArgs {
     json: bool,
 }
 
+/// With `--json`, the figures as one JSON object on the last line.
+fn print_json(json: bool, value: &impl serde::Serialize) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string(value)?);
+    }
+    Ok(())
+}
+
 /// Where `zoo train` puts a run by default.
 fn run_dir(env: &str, algo: &str, seed: u64) -> PathBuf {
     PathBuf::from(format!("checkpoints/runs/{env}-{algo}-s{seed}"))
@@ -452,9 +460,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 "{} ({name} over HTTP): {} episodes, return {:.2} ± {:.2} (min {:.2}, max {:.2}), mean length {:.1}",
                 r.env, r.episodes, r.mean, r.std, r.min, r.max, r.mean_length
             );
-            if args.json {
-                println!("{}", serde_json::to_string(&r)?);
-            }
+            print_json(args.json, &r)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Eval(args) if !args.runs.is_empty() => {
@@ -495,9 +501,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 "{}: {} episodes, return {:.2} ± {:.2} (min {:.2}, max {:.2}), mean length {:.1}",
                 r.env, r.episodes, r.mean, r.std, r.min, r.max, r.mean_length
             );
-            if args.json {
-                println!("{}", serde_json::to_string(&r)?);
-            }
+            print_json(args.json, &r)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Demos(args) => {
@@ -529,9 +533,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     f.batch, f.req_per_s, f.p50_ms, f.p99_ms, f.requests
                 );
             }
-            if args.json {
-                println!("{}", serde_json::to_string(&b)?);
-            }
+            print_json(args.json, &b)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench(BenchCommand::Svgd(args)) => {
@@ -555,9 +557,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 1e3 * b.separate_grads_s,
                 b.ratio_separate_to_batched
             );
-            if args.json {
-                println!("{}", serde_json::to_string(&b)?);
-            }
+            print_json(args.json, &b)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench(BenchCommand::Iteration(args)) => {
@@ -575,9 +575,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             println!("  predictive cost   {:>8.1} ms", 1e3 * b.cost_s);
             println!("  policy step       {:>8.1} ms  (with the SVGD steps on a second thread)", 1e3 * b.policy_s);
             println!("  SVGD steps        {:>8.1} ms  (on their own)", 1e3 * b.discriminator_s);
-            if args.json {
-                println!("{}", serde_json::to_string(&b)?);
-            }
+            print_json(args.json, &b)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench(BenchCommand::Trpo(args)) => {
@@ -595,9 +593,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 1e3 * b.physics_s,
                 b.ratio_to_physics
             );
-            if args.json {
-                println!("{}", serde_json::to_string(&b)?);
-            }
+            print_json(args.json, &b)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench(BenchCommand::Env(args)) => {
@@ -611,9 +607,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 "  vec env ({} envs, {} workers) {:>10.0} steps/s  ({:.3}x one env)",
                 b.vec_envs, b.vec_workers, b.vec_steps_per_s, b.ratio_vec_to_env
             );
-            if args.json {
-                println!("{}", serde_json::to_string(&b)?);
-            }
+            print_json(args.json, &b)?;
             Ok(ExitCode::SUCCESS)
         }
     }

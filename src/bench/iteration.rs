@@ -4,6 +4,8 @@
 use anyhow::Result;
 use serde::Serialize;
 
+use super::median;
+
 use crate::envs::Task;
 use crate::imitation::Demonstrations;
 use crate::imitation::trainer::{Algo, Trainer};
@@ -21,11 +23,6 @@ pub struct IterationBench {
     pub discriminator_s: f64,
     pub physics_s: f64,
     pub ratio_to_physics: f64,
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    v[v.len() / 2]
 }
 
 pub fn bench_iteration(

@@ -15,3 +15,9 @@ pub fn time<T>(f: impl FnOnce() -> T) -> (T, f64) {
     let out = f();
     (out, start.elapsed().as_secs_f64())
 }
+
+/// The median of some timings (the middle one of an odd count, the upper middle of an even one).
+pub fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.partial_cmp(b).expect("timings are finite"));
+    v[v.len() / 2]
+}

@@ -8,6 +8,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
+use super::median;
+
 use super::time;
 use crate::imitation::discriminator::{DiscConfig, Discriminator, Pairs};
 
@@ -22,11 +24,6 @@ pub struct SvgdBench {
     pub separate_grads_s: f64,
     pub ratio_separate_to_batched: f64,
     pub steps_per_s: f64,
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    v[v.len() / 2]
 }
 
 pub fn bench_svgd(obs_dim: usize, act_dim: usize, particles: usize, pairs: usize, repeats: usize) -> Result<SvgdBench> {

@@ -7,6 +7,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
+use super::median;
+
 use super::time;
 use crate::envs::Task;
 use crate::nn::matrix;
@@ -30,11 +32,6 @@ pub struct TrpoBench {
     pub ratio_to_physics: f64,
     pub n_envs: usize,
     pub workers: usize,
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    v[v.len() / 2]
 }
 
 pub fn bench_trpo(task: &'static dyn Task, n_envs: usize, workers: usize, repeats: usize) -> Result<TrpoBench> {

@@ -53,6 +53,16 @@ pub fn add_bias(h: &Tensor, b: &Tensor) -> Result<Tensor> {
     h + ones.matmul(b)?
 }
 
+/// (inputs, outputs, init scale) of each layer of `inputs → hidden… → outputs`: scale 1 for the
+/// hidden layers, `output_scale` for the last.
+pub fn layer_shapes(inputs: usize, hidden: &[usize], outputs: usize, output_scale: f64) -> Vec<(usize, usize, f64)> {
+    let mut sizes = vec![inputs];
+    sizes.extend_from_slice(hidden);
+    sizes.push(outputs);
+    let last = sizes.len() - 2;
+    sizes.windows(2).enumerate().map(|(i, w)| (w[0], w[1], if i == last { output_scale } else { 1.0 })).collect()
+}
+
 /// Linear layers with tanh between them and a linear output.
 #[derive(Clone)]
 pub struct Mlp {
@@ -69,14 +79,9 @@ impl Mlp {
         dtype: DType,
         rng: &mut impl Rng,
     ) -> Result<Self> {
-        let mut sizes = vec![inputs];
-        sizes.extend_from_slice(hidden);
-        sizes.push(outputs);
-        let last = sizes.len() - 2;
-        let layers = sizes
-            .windows(2)
-            .enumerate()
-            .map(|(i, w)| Linear::new(w[0], w[1], if i == last { output_scale } else { 1.0 }, dtype, rng))
+        let layers = layer_shapes(inputs, hidden, outputs, output_scale)
+            .into_iter()
+            .map(|(n_in, n_out, scale)| Linear::new(n_in, n_out, scale, dtype, rng))
             .collect::<Result<Vec<_>>>()?;
         Ok(Self { layers })
     }

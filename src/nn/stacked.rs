@@ -29,21 +29,19 @@ impl StackedMlp {
         dtype: DType,
         rng: &mut impl Rng,
     ) -> Result<Self> {
+        let shapes = super::mlp::layer_shapes(inputs, hidden, outputs, output_scale);
         let mut sizes = vec![inputs];
-        sizes.extend_from_slice(hidden);
-        sizes.push(outputs);
-        let last = sizes.len() - 2;
         let mut layers = Vec::new();
-        for (i, w) in sizes.windows(2).enumerate() {
-            let scale = if i == last { output_scale } else { 1.0 };
+        for (n_in, n_out, scale) in shapes {
             let particles =
-                (0..k).map(|_| Linear::new(w[0], w[1], scale, DType::F64, rng)).collect::<Result<Vec<_>>>()?;
+                (0..k).map(|_| Linear::new(n_in, n_out, scale, DType::F64, rng)).collect::<Result<Vec<_>>>()?;
             let weights = particles.iter().map(|l| l.weight.as_tensor().clone()).collect::<Vec<_>>();
             let biases = particles.iter().map(|l| l.bias.as_tensor().unsqueeze(0)).collect::<Result<Vec<_>>>()?;
             layers.push((
                 Var::from_tensor(&Tensor::stack(&weights, 0)?.to_dtype(dtype)?)?,
                 Var::from_tensor(&Tensor::stack(&biases, 0)?.to_dtype(dtype)?)?,
             ));
+            sizes.push(n_out);
         }
         Ok(Self { layers, k, sizes })
     }
