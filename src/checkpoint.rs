@@ -129,26 +129,11 @@ impl Checkpoint {
         Ok(Self { metadata, tensors })
     }
 
-    /// Writes atomically: a temporary file in the same folder, fsync, rename, fsync the folder.
+    /// Writes atomically (see [`write_atomic`]).
     pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
-        let shown = path.display().to_string();
-        let write_err = |source: std::io::Error| CheckpointError::Write { path: shown.clone(), source };
+        let write_err = |source: std::io::Error| CheckpointError::Write { path: path.display().to_string(), source };
         let bytes = self.to_bytes().map_err(|e| write_err(std::io::Error::other(format!("{e:?}"))))?;
-        let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        std::fs::create_dir_all(dir).map_err(write_err)?;
-        let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        let tmp: PathBuf = dir.join(format!(".{file_name}.tmp-{}", std::process::id()));
-        let result = (|| {
-            let mut f = File::create(&tmp)?;
-            f.write_all(&bytes)?;
-            f.sync_all()?;
-            std::fs::rename(&tmp, path)?;
-            File::open(dir)?.sync_all()
-        })();
-        if result.is_err() {
-            let _ = std::fs::remove_file(&tmp);
-        }
-        result.map_err(write_err)
+        write_atomic(path, &bytes).map_err(write_err)
     }
 
     pub fn load(path: &Path) -> Result<Self, CheckpointError> {
@@ -181,4 +166,25 @@ impl Checkpoint {
         }
         Ok(&t.data)
     }
+}
+
+/// Writes `bytes` to `path` so that readers see the old file or the whole new one, never a part:
+/// a temporary file in the same folder, fsync, rename, fsync the folder. A failed write (a full
+/// disk) removes the temporary file and leaves the old one untouched.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir)?;
+    let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp: PathBuf = dir.join(format!(".{file_name}.tmp-{}", std::process::id()));
+    let result = (|| {
+        let mut f = File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)?;
+        File::open(dir)?.sync_all()
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
 }

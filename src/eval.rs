@@ -154,10 +154,46 @@ pub fn load_policy(
 /// The run Table 1 reports: the median by mean return (the 3rd best of 5; of an even count, the
 /// better of the two middle runs). Returns its rank (1 = best), label and result.
 pub fn median_run(rows: &[(String, EvalResult)]) -> (usize, String, EvalResult) {
-    assert!(!rows.is_empty(), "no runs to rank");
-    let mut sorted: Vec<&(String, EvalResult)> = rows.iter().collect();
-    sorted.sort_by(|a, b| b.1.mean.partial_cmp(&a.1.mean).unwrap_or(std::cmp::Ordering::Equal));
-    let rank = sorted.len().div_ceil(2);
-    let (label, result) = sorted[rank - 1];
+    let (rank, (label, result)) = median_by_mean(rows, |(_, r)| r.mean);
     (rank, label.clone(), result.clone())
+}
+
+/// The ⌈n/2⌉-th best of `rows` by `mean` (higher is better), and that rank (1 = best).
+pub fn median_by_mean<T>(rows: &[T], mean: impl Fn(&T) -> f64) -> (usize, &T) {
+    assert!(!rows.is_empty(), "no runs to rank");
+    let mut sorted: Vec<&T> = rows.iter().collect();
+    sorted.sort_by(|a, b| mean(b).partial_cmp(&mean(a)).unwrap_or(std::cmp::Ordering::Equal));
+    let rank = sorted.len().div_ceil(2);
+    (rank, sorted[rank - 1])
+}
+
+/// 1st, 2nd, 3rd, 4th, …, 11th, 12th, 13th, 21st.
+pub fn ordinal(n: usize) -> String {
+    let suffix = match (n % 10, n % 100) {
+        (_, 11..=13) => "th",
+        (1, _) => "st",
+        (2, _) => "nd",
+        (3, _) => "rd",
+        _ => "th",
+    };
+    format!("{n}{suffix}")
+}
+
+#[cfg(test)]
+mod rank_tests {
+    use super::*;
+
+    #[test]
+    fn ordinals() {
+        let got: Vec<String> = [1, 2, 3, 4, 11, 12, 13, 21, 22, 23, 111].into_iter().map(ordinal).collect();
+        assert_eq!(got, ["1st", "2nd", "3rd", "4th", "11th", "12th", "13th", "21st", "22nd", "23rd", "111th"]);
+    }
+
+    #[test]
+    fn median_is_the_third_best_of_five() {
+        let means = [10.0, 50.0, 30.0, 40.0, 20.0];
+        assert_eq!(median_by_mean(&means, |m| *m), (3, &30.0));
+        // Of an even count, the better middle one.
+        assert_eq!(median_by_mean(&means[..4], |m| *m), (2, &40.0));
+    }
 }

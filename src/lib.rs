@@ -8,6 +8,7 @@ pub mod bench;
 pub mod checkpoint;
 pub mod envs;
 pub mod eval;
+pub mod experiment;
 pub mod imitation;
 pub mod nn;
 pub mod preset;

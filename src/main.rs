@@ -33,6 +33,10 @@ enum Command {
     Demos(DemosArgs),
     /// Serve the checkpoints of a folder over HTTP (/act, /cost, /models, /healthz).
     Serve(ServeArgs),
+    /// Run a grid of tasks × algorithms × seeds into results/ (resumable; one process per core).
+    Experiment(ExperimentArgs),
+    /// Table 1, steps to 90% of the expert and learning curves from a results/ folder.
+    Report(ReportArgs),
     /// Throughput benchmarks, each with its same-run reference.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -125,6 +129,52 @@ struct EvalArgs {
     /// Print the result as one JSON object on the last line.
     #[arg(long)]
     json: bool,
+}
+
+#[derive(Args)]
+struct ExperimentArgs {
+    /// Tasks, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "hopper,walker2d,halfcheetah")]
+    tasks: Vec<String>,
+    /// Algorithms, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "gail-vanilla,gail,bgail")]
+    algos: Vec<Algo>,
+    /// Seeds 0..N.
+    #[arg(long, default_value_t = 3)]
+    seeds: u64,
+    /// Env steps per run.
+    #[arg(long, default_value_t = 1_500_000)]
+    budget: usize,
+    /// Trajectories of each run's final evaluation.
+    #[arg(long, default_value_t = 50)]
+    episodes: usize,
+    /// Results folder: one subfolder per run, <task>/<algo>-s<seed>.
+    #[arg(long, default_value = "results")]
+    out: PathBuf,
+    /// The experts each task's return is compared with (<task>.safetensors; default: the
+    /// shipped ones).
+    #[arg(long)]
+    experts: Option<PathBuf>,
+    /// Runs at a time (default: one per core; each run uses one env worker).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Run only grid cell I (0-based, tasks × algorithms × seeds in that order), as a cluster
+    /// job array does: `--index $SLURM_ARRAY_TASK_ID`.
+    #[arg(long)]
+    index: Option<usize>,
+    /// List the cells, their indices and states, and run nothing.
+    #[arg(long)]
+    list: bool,
+}
+
+#[derive(Args)]
+struct ReportArgs {
+    /// The results folder `zoo experiment` wrote.
+    #[arg(long, default_value = "results")]
+    results: PathBuf,
+    /// Where report.md, curves.png and curves.svg go (default: the results folder).
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -277,25 +327,18 @@ fn run_dir(env: &str, algo: &str, seed: u64) -> PathBuf {
     PathBuf::from(format!("checkpoints/runs/{env}-{algo}-s{seed}"))
 }
 
-/// The shipped demonstrations of a task: in ./checkpoints/experts, or in the source tree the
-/// binary was built from.
+/// The shipped demonstrations of a task.
 fn shipped_demos(env: &str) -> PathBuf {
-    let relative = PathBuf::from(format!("checkpoints/experts/{env}-demos.safetensors"));
+    shipped(&format!("checkpoints/experts/{env}-demos.safetensors"))
+}
+
+/// A shipped file: under the current folder, or in the source tree the binary was built from.
+fn shipped(relative: &str) -> PathBuf {
+    let relative = PathBuf::from(relative);
     if relative.exists() {
         return relative;
     }
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(relative)
-}
-
-fn ordinal(n: usize) -> String {
-    let suffix = match (n % 10, n % 100) {
-        (1, 11) | (2, 12) | (3, 13) => "th",
-        (1, _) => "st",
-        (2, _) => "nd",
-        (3, _) => "rd",
-        _ => "th",
-    };
-    format!("{n}{suffix}")
 }
 
 /// candle allocates a fresh buffer for every tensor op. mimalloc reuses freed buffers where
@@ -405,6 +448,52 @@ fn run(cli: Cli) -> Result<ExitCode> {
             println!("{} on {}: {}", args.algo.name(), spec.id, last.display());
             Ok(ExitCode::SUCCESS)
         }
+        Command::Experiment(args) => {
+            use zoo::experiment::{Grid, Runner, cell_state};
+            let tasks = args.tasks.iter().map(|t| envs::task_by_name(t)).collect::<Result<Vec<_>, _>>()?;
+            let grid = Grid::new(tasks, args.algos, (0..args.seeds).collect())?;
+            let mut cells = grid.cells();
+            if args.list {
+                for (i, cell) in cells.iter().enumerate() {
+                    let state = cell_state(&cell.dir(&args.out));
+                    println!("{i:>4}  {:<28} {:>6} iters  {state:?}", cell.label(), cell.iterations(args.budget));
+                }
+                return Ok(ExitCode::SUCCESS);
+            }
+            if let Some(i) = args.index {
+                anyhow::ensure!(
+                    i < cells.len(),
+                    "--index {i} is outside the grid's {} cells (0..{})",
+                    cells.len(),
+                    cells.len()
+                );
+                cells = vec![cells[i]];
+            }
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let runner = Runner {
+                zoo: std::env::current_exe().context("locating the zoo binary")?,
+                root: args.out.clone(),
+                budget: args.budget,
+                episodes: args.episodes,
+                experts: args.experts.unwrap_or_else(|| shipped("checkpoints/experts")),
+                verbose: true,
+            };
+            runner.run(&cells, args.jobs.unwrap_or(cores))?;
+            println!(
+                "{} runs in {}; `zoo report --results {}` summarises them",
+                cells.len(),
+                args.out.display(),
+                args.out.display()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Report(args) => {
+            let out = args.out.unwrap_or_else(|| args.results.clone());
+            for path in zoo::experiment::report::write_report(&args.results, &out)? {
+                println!("wrote {}", path.display());
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Expert(args) => {
             let task = envs::task_by_name(&args.env)?;
             let preset = zoo::preset::preset(task.spec().id);
@@ -476,7 +565,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let (rank, dir, r) = zoo::eval::median_run(&rows);
             println!(
                 "{} best of {} runs ({dir}): {:.2} ± {:.2} over {} episodes",
-                ordinal(rank),
+                zoo::eval::ordinal(rank),
                 rows.len(),
                 r.mean,
                 r.std,

@@ -65,6 +65,10 @@ pub struct AlgoPreset {
     pub state_dependent_std: bool,
     pub batch: usize,
     pub expert_subsample: usize,
+    /// Iterations between checkpoints (and learning-curve evaluations), where it differs from
+    /// the task's: vanilla GAIL's 50 000-pair iterations are 50 of the others.
+    #[serde(default)]
+    pub checkpoint_every: Option<usize>,
 }
 
 /// What the imitation algorithms share on a task: the TRPO generator and the run length.
@@ -141,7 +145,7 @@ impl Preset {
             n_envs: i.n_envs,
             iterations: i.iterations,
             expert_subsample: a.expert_subsample,
-            checkpoint_every: i.checkpoint_every,
+            checkpoint_every: a.checkpoint_every.unwrap_or(i.checkpoint_every),
         }
     }
 }

@@ -1,0 +1,252 @@
+//! `zoo experiment`: the paper's grid of tasks × algorithms × seeds, and `zoo report` over its
+//! results ([`report`], [`plot`]).
+//!
+//! Each grid cell is one `zoo train` run in its own folder, `<root>/<task>/<algo>-s<seed>/`,
+//! followed by its 50-trajectory `zoo eval` into `eval.json`. The cells run as child processes
+//! of this binary, one per core, each with one env worker, so a run is the same whether it was
+//! started by the grid, by hand, or by a cluster's job array (`--index`). A cell with an
+//! `eval.json` is finished and skipped; one with a `last.safetensors` resumes exactly.
+
+pub mod plot;
+pub mod report;
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+
+use crate::checkpoint::write_atomic;
+use crate::envs::Task;
+use crate::imitation::trainer::Algo;
+
+/// One run of the grid.
+#[derive(Clone, Copy)]
+pub struct Cell {
+    pub task: &'static dyn Task,
+    pub algo: Algo,
+    pub seed: u64,
+}
+
+impl Cell {
+    pub fn dir(&self, root: &Path) -> PathBuf {
+        root.join(self.task.spec().name).join(format!("{}-s{}", self.algo.name(), self.seed))
+    }
+
+    /// Iterations that spend `budget` env steps at the algorithm's pairs per iteration.
+    pub fn iterations(&self, budget: usize) -> usize {
+        let batch = crate::preset::preset(self.task.spec().id).imitation_config(self.algo).batch;
+        budget.div_ceil(batch).max(1)
+    }
+
+    pub fn label(&self) -> String {
+        format!("{} {} s{}", self.task.spec().name, self.algo.name(), self.seed)
+    }
+}
+
+/// Tasks × algorithms × seeds, in that nesting order (which `--index` counts in).
+pub struct Grid {
+    pub tasks: Vec<&'static dyn Task>,
+    pub algos: Vec<Algo>,
+    pub seeds: Vec<u64>,
+}
+
+impl Grid {
+    pub fn new(tasks: Vec<&'static dyn Task>, algos: Vec<Algo>, seeds: Vec<u64>) -> Result<Self> {
+        if let Some(bc) = algos.iter().find(|a| **a == Algo::Bc) {
+            bail!(
+                "the grid runs the adversarial algorithms (bgail, gail, gail-vanilla); train {} with `zoo train`",
+                bc.name()
+            );
+        }
+        if tasks.is_empty() || algos.is_empty() || seeds.is_empty() {
+            bail!("the grid is empty: give at least one task, one algorithm and one seed");
+        }
+        Ok(Self { tasks, algos, seeds })
+    }
+
+    pub fn cells(&self) -> Vec<Cell> {
+        let mut cells = Vec::new();
+        for &task in &self.tasks {
+            for &algo in &self.algos {
+                for &seed in &self.seeds {
+                    cells.push(Cell { task, algo, seed });
+                }
+            }
+        }
+        cells
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CellState {
+    /// Trained and evaluated: `eval.json` is there.
+    Done,
+    /// Started: it resumes from `last.safetensors`.
+    Started,
+    Fresh,
+}
+
+pub fn cell_state(dir: &Path) -> CellState {
+    let evaluated = std::fs::read_to_string(dir.join("eval.json"))
+        .ok()
+        .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())
+        .is_some_and(|v| v["mean"].is_number());
+    if evaluated {
+        CellState::Done
+    } else if dir.join("last.safetensors").exists() {
+        CellState::Started
+    } else {
+        CellState::Fresh
+    }
+}
+
+/// How the grid's cells are run.
+pub struct Runner {
+    /// The `zoo` binary the cells run (this one, from the command line).
+    pub zoo: PathBuf,
+    pub root: PathBuf,
+    /// Env steps per run.
+    pub budget: usize,
+    /// Trajectories of each run's final evaluation (and the expert's).
+    pub episodes: usize,
+    /// Where the experts are (`<task>.safetensors`); their evaluation is each task's reference.
+    pub experts: PathBuf,
+    /// Print progress lines.
+    pub verbose: bool,
+}
+
+impl Runner {
+    /// Trains and evaluates one cell, or finishes what an earlier, interrupted call started.
+    pub fn run_cell(&self, cell: &Cell) -> Result<CellState> {
+        let dir = cell.dir(&self.root);
+        let before = cell_state(&dir);
+        if before == CellState::Done {
+            return Ok(before);
+        }
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        let iters = cell.iterations(self.budget).to_string();
+        let seed = cell.seed.to_string();
+        let out = dir.display().to_string();
+        let mut args = vec![
+            "train",
+            "--env",
+            cell.task.spec().name,
+            "--algo",
+            cell.algo.name(),
+            "--seed",
+            &seed,
+            "--iters",
+            &iters,
+            "--workers",
+            "1",
+            "--out",
+            &out,
+        ];
+        if before == CellState::Started {
+            args.push("--resume");
+        }
+        let log = std::fs::OpenOptions::new().create(true).append(true).open(dir.join("train.log"))?;
+        let status = Command::new(&self.zoo)
+            .args(&args)
+            .stdin(Stdio::null())
+            .stdout(log.try_clone()?)
+            .stderr(log)
+            .status()
+            .with_context(|| format!("starting {}", self.zoo.display()))?;
+        if !status.success() {
+            bail!("{}: training failed ({status}); see {}", cell.label(), dir.join("train.log").display());
+        }
+        self.evaluate(&dir.join("last.safetensors"), &dir.join("eval.json"))?;
+        Ok(before)
+    }
+
+    /// Evaluates each task's expert once, into `<root>/<task>/expert.json`.
+    pub fn evaluate_expert(&self, task: &'static dyn Task) -> Result<()> {
+        let out = self.root.join(task.spec().name).join("expert.json");
+        if out.exists() {
+            return Ok(());
+        }
+        let ckpt = self.experts.join(format!("{}.safetensors", task.spec().name));
+        if !ckpt.exists() {
+            bail!(
+                "no expert for {} at {}: train one with `zoo expert --env {}`, or pass --experts DIR",
+                task.spec().id,
+                ckpt.display(),
+                task.spec().name
+            );
+        }
+        self.evaluate(&ckpt, &out)
+    }
+
+    /// `zoo eval --json` of a checkpoint, its JSON line written atomically to `out`.
+    fn evaluate(&self, checkpoint: &Path, out: &Path) -> Result<()> {
+        let episodes = self.episodes.to_string();
+        let ckpt = checkpoint.display().to_string();
+        let output = Command::new(&self.zoo)
+            .args(["eval", "--checkpoint", &ckpt, "--episodes", &episodes, "--workers", "1", "--json"])
+            .stdin(Stdio::null())
+            .output()
+            .with_context(|| format!("starting {}", self.zoo.display()))?;
+        let stdout = String::from_utf8_lossy(&output.stdout);
+        let line = stdout.lines().last().unwrap_or_default();
+        if !output.status.success() || serde_json::from_str::<serde_json::Value>(line).is_err() {
+            bail!("evaluating {ckpt} failed: {}", String::from_utf8_lossy(&output.stderr).trim());
+        }
+        write_atomic(out, format!("{line}\n").as_bytes()).with_context(|| format!("writing {}", out.display()))
+    }
+
+    /// Runs `cells` on `jobs` parallel processes; a failed cell does not stop the others.
+    pub fn run(&self, cells: &[Cell], jobs: usize) -> Result<()> {
+        let mut tasks: Vec<&'static dyn Task> = Vec::new();
+        for cell in cells {
+            if !tasks.iter().any(|t| t.spec().id == cell.task.spec().id) {
+                tasks.push(cell.task);
+            }
+        }
+        for task in tasks {
+            self.evaluate_expert(task)?;
+        }
+        let queue = Mutex::new(cells.iter().enumerate().collect::<VecDeque<_>>());
+        let failures = Mutex::new(Vec::new());
+        let start = Instant::now();
+        std::thread::scope(|s| {
+            for _ in 0..jobs.clamp(1, cells.len().max(1)) {
+                s.spawn(|| {
+                    loop {
+                        let Some((i, cell)) = queue.lock().unwrap().pop_front() else { break };
+                        let t = Instant::now();
+                        let result = self.run_cell(cell);
+                        let status = match &result {
+                            Ok(CellState::Done) => "finished earlier, skipped".to_string(),
+                            Ok(CellState::Started) => {
+                                format!("resumed and finished in {:.0} s", t.elapsed().as_secs_f64())
+                            }
+                            Ok(CellState::Fresh) => format!("finished in {:.0} s", t.elapsed().as_secs_f64()),
+                            Err(e) => format!("FAILED: {e:#}"),
+                        };
+                        if self.verbose {
+                            println!(
+                                "[{}/{}] {} ({:.0} s elapsed): {status}",
+                                i + 1,
+                                cells.len(),
+                                cell.label(),
+                                start.elapsed().as_secs_f64()
+                            );
+                        }
+                        if let Err(e) = result {
+                            failures.lock().unwrap().push(format!("{}: {e:#}", cell.label()));
+                        }
+                    }
+                });
+            }
+        });
+        let failures = failures.into_inner().unwrap();
+        if !failures.is_empty() {
+            bail!("{} of {} runs failed:\n  {}", failures.len(), cells.len(), failures.join("\n  "));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,229 @@
+//! `zoo experiment` and `zoo report`: the grid's folders, skipping and resuming, `--index`, and
+//! the report's tables against hand-computed figures.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use zoo::envs::task_by_name;
+use zoo::experiment::{Cell, CellState, Runner, cell_state};
+use zoo::imitation::Demonstrations;
+use zoo::imitation::trainer::{Algo, TrainOptions, train};
+
+fn zoo(args: &[&str]) -> (i32, String, String) {
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_zoo")).args(args).current_dir(env!("CARGO_MANIFEST_DIR")).output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("zoo-experiment-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn repo(path: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
+}
+
+/// metrics.csv without the wall-clock column.
+fn metrics_without_wall(dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    text.lines()
+        .map(|l| l.split(',').enumerate().filter(|(i, _)| *i != 2).map(|(_, f)| f).collect::<Vec<_>>().join(","))
+        .collect()
+}
+
+#[test]
+fn grid_writes_one_folder_per_cell_and_skips_finished_ones() {
+    let out = scratch("grid");
+    let o = out.display().to_string();
+    let args = ["experiment", "--tasks", "hopper", "--algos", "gail,bgail", "--seeds", "2", "--budget", "2000"];
+    let (code, stdout, stderr) = zoo(&[&args[..], &["--episodes", "2", "--out", &o]].concat());
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    let cells = ["gail-s0", "gail-s1", "bgail-s0", "bgail-s1"];
+    for cell in cells {
+        let dir = out.join("hopper").join(cell);
+        assert_eq!(cell_state(&dir), CellState::Done, "{cell}");
+        // Two iterations of 1000 pairs, a header line.
+        let metrics = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+        assert_eq!(metrics.lines().count(), 3, "{metrics}");
+        assert!(metrics.lines().last().unwrap().starts_with("2,2000,"), "{metrics}");
+        let eval: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap();
+        assert_eq!(eval["episodes"], 2);
+    }
+    let expert: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("hopper/expert.json")).unwrap()).unwrap();
+    assert!(expert["mean"].as_f64().unwrap() > 3000.0, "{expert}");
+    // Seeds differ.
+    assert_ne!(metrics_without_wall(&out.join("hopper/gail-s0")), metrics_without_wall(&out.join("hopper/gail-s1")));
+
+    // A second call finds everything finished and leaves it alone.
+    let before = std::fs::read_to_string(out.join("hopper/bgail-s1/metrics.csv")).unwrap();
+    let (code, stdout, stderr) = zoo(&[&args[..], &["--episodes", "2", "--out", &o]].concat());
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(stdout.matches("finished earlier, skipped").count(), 4, "{stdout}");
+    assert_eq!(std::fs::read_to_string(out.join("hopper/bgail-s1/metrics.csv")).unwrap(), before);
+
+    // --list numbers the cells tasks × algorithms × seeds.
+    let (code, stdout, _) = zoo(&[&args[..], &["--list", "--out", &o]].concat());
+    assert_eq!(code, 0);
+    let listed: Vec<&str> = stdout.lines().collect();
+    assert_eq!(listed.len(), 4, "{stdout}");
+    assert!(listed[2].trim_start().starts_with("2  hopper bgail s0") && listed[2].ends_with("Done"), "{stdout}");
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn index_runs_exactly_one_cell() {
+    let out = scratch("index");
+    let o = out.display().to_string();
+    let args = ["experiment", "--tasks", "hopper", "--algos", "gail,bgail", "--seeds", "2", "--budget", "1000"];
+    let (code, stdout, stderr) = zoo(&[&args[..], &["--episodes", "1", "--out", &o, "--index", "3"]].concat());
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    let runs: Vec<String> = std::fs::read_dir(out.join("hopper"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n != "expert.json")
+        .collect();
+    assert_eq!(runs, ["bgail-s1"]);
+    let (code, _, stderr) = zoo(&[&args[..], &["--out", &o, "--index", "4"]].concat());
+    assert_ne!(code, 0);
+    assert!(stderr.contains("--index 4 is outside the grid's 4 cells"), "{stderr}");
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+/// An interrupted cell resumes, and ends as the uninterrupted one does.
+#[test]
+fn interrupted_cell_resumes_to_the_uninterrupted_result() {
+    let (straight, interrupted) = (scratch("straight"), scratch("interrupted"));
+    let task = task_by_name("hopper").unwrap();
+    let cell = Cell { task, algo: Algo::Bgail, seed: 5 };
+    let runner = |root: &Path| Runner {
+        zoo: PathBuf::from(env!("CARGO_BIN_EXE_zoo")),
+        root: root.to_path_buf(),
+        budget: 3000,
+        episodes: 2,
+        experts: repo("checkpoints/experts"),
+        verbose: false,
+    };
+    assert_eq!(runner(&straight).run_cell(&cell).unwrap(), CellState::Fresh);
+
+    // The first iteration of the same run, as `zoo train` would have left it when killed.
+    let demos = Demonstrations::load_for(&repo("checkpoints/experts/hopper-demos.safetensors"), "Hopper-v5").unwrap();
+    let mut config = zoo::preset::preset("Hopper-v5").imitation_config(Algo::Bgail);
+    config.iterations = cell.iterations(3000);
+    let dir = cell.dir(&interrupted);
+    let opts =
+        TrainOptions { seed: 5, out: dir.clone(), resume: false, workers: 1, progress: false, stop_after: Some(1) };
+    train(task, &demos, config, &opts).unwrap();
+    assert_eq!(cell_state(&dir), CellState::Started);
+    assert_eq!(runner(&interrupted).run_cell(&cell).unwrap(), CellState::Started);
+
+    let (a, b) = (metrics_without_wall(&cell.dir(&straight)), metrics_without_wall(&dir));
+    assert_eq!(a.len(), 4);
+    // Row 1 of the interrupted run also holds the evaluation made when it checkpointed.
+    let without_eval =
+        |rows: &[String]| -> Vec<String> { rows.iter().map(|r| r.rsplit_once(',').unwrap().0.to_string()).collect() };
+    assert_eq!(without_eval(&a), without_eval(&b));
+    assert_eq!(a[3], b[3]);
+    let eval = |d: &Path| std::fs::read_to_string(d.join("eval.json")).unwrap();
+    assert_eq!(eval(&cell.dir(&straight)), eval(&dir));
+    std::fs::remove_dir_all(&straight).unwrap();
+    std::fs::remove_dir_all(&interrupted).unwrap();
+}
+
+#[test]
+fn grid_refuses_bad_input() {
+    let (code, _, stderr) = zoo(&["experiment", "--tasks", "hoppr", "--list"]);
+    assert_ne!(code, 0);
+    assert!(stderr.contains("hoppr") && stderr.contains("Hopper-v5"), "{stderr}");
+    let (code, _, stderr) = zoo(&["experiment", "--algos", "bc", "--list"]);
+    assert_ne!(code, 0);
+    assert!(stderr.contains("train bc with `zoo train`"), "{stderr}");
+    let empty = scratch("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let (code, _, stderr) = zoo(&["report", "--results", &empty.display().to_string()]);
+    assert_ne!(code, 0);
+    assert!(stderr.contains("holds no results"), "{stderr}");
+    std::fs::remove_dir_all(&empty).unwrap();
+}
+
+/// A results folder written by hand, so every figure of the report is known in advance.
+fn write_run(root: &Path, name: &str, curve: &[(u64, f64)], wall_s: f64, eval_mean: Option<f64>) {
+    let dir = root.join("hopper").join(name);
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut csv = String::from(zoo::imitation::trainer::METRICS_HEADER);
+    csv.push('\n');
+    for (i, (steps, ret)) in curve.iter().enumerate() {
+        csv.push_str(&format!(
+            "{},{steps},{:.3},0,0,0,0,0,1,0,0,{ret}\n",
+            i + 1,
+            wall_s * (i + 1) as f64 / curve.len() as f64
+        ));
+    }
+    std::fs::write(dir.join("metrics.csv"), csv).unwrap();
+    if let Some(m) = eval_mean {
+        std::fs::write(
+            dir.join("eval.json"),
+            format!(r#"{{"env":"Hopper-v5","episodes":50,"mean":{m},"std":1.5,"min":0,"max":0,"mean_length":1000}}"#),
+        )
+        .unwrap();
+    }
+}
+
+#[test]
+fn report_tables_match_hand_computed_figures() {
+    let root = scratch("report");
+    std::fs::create_dir_all(root.join("hopper")).unwrap();
+    std::fs::write(
+        root.join("hopper/expert.json"),
+        r#"{"env":"Hopper-v5","episodes":50,"mean":1000,"std":2,"min":0,"max":0,"mean_length":1000}"#,
+    )
+    .unwrap();
+    // Five BGAIL seeds; 90% of the expert is 900.
+    let nan = f64::NAN;
+    write_run(&root, "bgail-s0", &[(1000, nan), (2000, 950.0), (3000, 990.0)], 60.0, Some(990.0));
+    write_run(&root, "bgail-s1", &[(1000, 100.0), (2000, 200.0), (3000, 300.0)], 60.0, Some(300.0));
+    write_run(&root, "bgail-s2", &[(1000, 920.0), (2000, 950.0), (3000, 960.0)], 60.0, Some(960.0));
+    write_run(&root, "bgail-s3", &[(1000, 500.0), (2000, 880.0), (3000, 901.0)], 60.0, Some(901.0));
+    write_run(&root, "bgail-s4", &[(1000, 850.0), (2000, 800.0), (3000, 899.0)], 60.0, Some(899.0));
+    // Tuned GAIL, one seed still running (no eval.json).
+    write_run(&root, "gail-s0", &[(1000, 10.0), (2000, 20.0)], 30.0, Some(20.0));
+    write_run(&root, "gail-s1", &[(1000, 910.0)], 15.0, None);
+    let (code, stdout, stderr) = zoo(&["report", "--results", &root.display().to_string()]);
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    let md = std::fs::read_to_string(root.join("report.md")).unwrap();
+
+    // Evaluated means 990, 300, 960, 901, 899: the 3rd best is seed 3's 901.
+    let table1 = md.lines().find(|l| l.starts_with("| Hopper-v5 (11, 3) |")).unwrap_or_else(|| panic!("{md}"));
+    let cells: Vec<&str> = table1.split('|').map(str::trim).collect();
+    assert_eq!(cells[2], "1000.00 ± 2.00");
+    assert_eq!(cells[3], "—", "no vanilla runs");
+    assert_eq!(cells[4], "20.00 ± 1.50 (1st of 1: seed 0, 0.02× expert)");
+    assert_eq!(cells[5], "901.00 ± 1.50 (3rd of 5: seed 3, 0.90× expert)");
+
+    // Steps to 900: 2k, never, 1k, 3k, never; the 3rd best is 3k.
+    let bgail = md.lines().find(|l| l.starts_with("| Hopper-v5 | bgail | 900.0 |")).unwrap_or_else(|| panic!("{md}"));
+    assert_eq!(bgail, "| Hopper-v5 | bgail | 900.0 | s0: 2k, s1: > 3k, s2: 1k, s3: 3k, s4: > 3k | 3k | 3 of 5 |");
+    let gail = md.lines().find(|l| l.starts_with("| Hopper-v5 | gail | 900.0 |")).unwrap();
+    assert_eq!(gail, "| Hopper-v5 | gail | 900.0 | s0: > 2k, s1: 1k | 1k | 1 of 2 |");
+
+    // Compute: 5 × 60 s of BGAIL, 30 + 15 s of GAIL.
+    assert!(md.contains("| Hopper-v5 | bgail | 5 | 3k | 1.0 min | 0.08 h |"), "{md}");
+    assert!(md.contains("| Hopper-v5 | gail | 2 | 2k | 0.4 min | 0.01 h |"), "{md}");
+
+    // The plots: a PNG of one 560×420 panel, and an SVG titled with the task's dimensions.
+    let png = std::fs::read(root.join("curves.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let (w, h) =
+        (u32::from_be_bytes(png[16..20].try_into().unwrap()), u32::from_be_bytes(png[20..24].try_into().unwrap()));
+    assert_eq!((w, h), (560, 420));
+    let svg = std::fs::read_to_string(root.join("curves.svg")).unwrap();
+    assert!(svg.contains("Hopper-v5 (11, 3)") && svg.contains("bgail") && svg.contains("expert"));
+    std::fs::remove_dir_all(&root).unwrap();
+}
