@@ -210,12 +210,15 @@ fn report_tables_match_hand_computed_figures() {
     // Steps to 900: 2k, never, 1k, 3k, never; the 3rd best is 3k.
     let bgail = md.lines().find(|l| l.starts_with("| Hopper-v5 | bgail | 900.0 |")).unwrap_or_else(|| panic!("{md}"));
     assert_eq!(bgail, "| Hopper-v5 | bgail | 900.0 | s0: 2k, s1: > 3k, s2: 1k, s3: 3k, s4: > 3k | 3k | 3 of 5 |");
+    // The unfinished GAIL seed is left out of every table, and named.
     let gail = md.lines().find(|l| l.starts_with("| Hopper-v5 | gail | 900.0 |")).unwrap();
-    assert_eq!(gail, "| Hopper-v5 | gail | 900.0 | s0: > 2k, s1: 1k | 1k | 1 of 2 |");
+    assert_eq!(gail, "| Hopper-v5 | gail | 900.0 | s0: > 2k | not reached | 0 of 1 |");
+    assert!(md.contains("Left out, not finished yet: hopper gail s1."), "{md}");
 
-    // Compute: 5 × 60 s of BGAIL, 30 + 15 s of GAIL.
+    // Compute: 5 × 60 s of BGAIL, 30 s of GAIL.
     assert!(md.contains("| Hopper-v5 | bgail | 5 | 3k | 1.0 min | 0.08 h |"), "{md}");
-    assert!(md.contains("| Hopper-v5 | gail | 2 | 2k | 0.4 min | 0.01 h |"), "{md}");
+    assert!(md.contains("| Hopper-v5 | gail | 1 | 2k | 0.5 min | 0.01 h |"), "{md}");
+    assert!(md.contains("| all | | 6 | | | 0.09 h |"), "{md}");
 
     // The plots: a PNG of one 560×420 panel, and an SVG titled with the task's dimensions.
     let png = std::fs::read(root.join("curves.png")).unwrap();

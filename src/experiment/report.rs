@@ -43,15 +43,20 @@ pub struct TaskResults {
 }
 
 impl TaskResults {
-    /// This algorithm's runs, by seed.
+    /// This algorithm's finished (evaluated) runs, by seed. Unfinished ones are left out of
+    /// every table and curve, so a report made while a grid runs compares like with like.
     pub fn runs_of(&self, algo: &str) -> Vec<&Run> {
-        let mut runs: Vec<&Run> = self.runs.iter().filter(|r| r.algo == algo).collect();
+        let mut runs: Vec<&Run> = self.runs.iter().filter(|r| r.algo == algo && r.eval.is_some()).collect();
         runs.sort_by_key(|r| r.seed);
         runs
     }
 
     fn algos(&self) -> Vec<&'static str> {
-        ALGOS.into_iter().filter(|a| self.runs.iter().any(|r| r.algo == *a)).collect()
+        ALGOS.into_iter().filter(|a| !self.runs_of(a).is_empty()).collect()
+    }
+
+    fn unfinished(&self) -> impl Iterator<Item = &Run> {
+        self.runs.iter().filter(|r| r.eval.is_none())
     }
 }
 
@@ -267,6 +272,15 @@ pub fn write_report(root: &Path, out: &Path) -> Result<Vec<PathBuf>> {
         steps_table(&results, 0.9),
         compute_table(&results)
     );
+    let unfinished: Vec<String> = results
+        .iter()
+        .flat_map(|t| t.unfinished().map(|r| format!("{} {} s{}", t.task.spec().name, r.algo, r.seed)))
+        .collect();
+    let md = if unfinished.is_empty() {
+        md
+    } else {
+        format!("{md}\nLeft out, not finished yet: {}.\n", unfinished.join(", "))
+    };
     let report = out.join("report.md");
     write_atomic(&report, md.as_bytes()).with_context(|| format!("writing {}", report.display()))?;
     let (png, svg) = (out.join("curves.png"), out.join("curves.svg"));
