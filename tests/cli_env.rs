@@ -1,16 +1,10 @@
 //! `zoo env replay` from the command line: exit codes and error messages on bad trace files.
 
-use std::path::Path;
-use std::process::Command;
+mod common;
 
-fn zoo(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_zoo")).args(args).output().expect("run zoo");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into(),
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
-}
+use common::zoo;
+
+use std::path::Path;
 
 fn fixture(name: &str) -> String {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/traces").join(name).display().to_string()

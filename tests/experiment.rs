@@ -1,28 +1,19 @@
 //! `zoo experiment` and `zoo report`: the grid's folders, skipping and resuming, `--index`, and
 //! the report's tables against hand-computed figures.
 
+mod common;
+
+use common::zoo;
+
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use zoo::envs::task_by_name;
 use zoo::experiment::{Cell, CellState, Runner, cell_state};
 use zoo::imitation::Demonstrations;
 use zoo::imitation::trainer::{Algo, TrainOptions, train};
 
-fn zoo(args: &[&str]) -> (i32, String, String) {
-    let out =
-        Command::new(env!("CARGO_BIN_EXE_zoo")).args(args).current_dir(env!("CARGO_MANIFEST_DIR")).output().unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into(),
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
-}
-
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("zoo-experiment-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+    common::fresh_dir("experiment", name)
 }
 
 fn repo(path: &str) -> PathBuf {

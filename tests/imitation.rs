@@ -1,5 +1,7 @@
 //! SVGD, the discriminator particles and the trainer against independent references.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 
 use candle_core::DType;
@@ -228,9 +230,7 @@ fn demos() -> Demonstrations {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("zoo-imitation-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+    common::fresh_dir("imitation", name)
 }
 
 fn small_config(algo: Algo, iterations: usize) -> zoo::imitation::trainer::ImitationConfig {
