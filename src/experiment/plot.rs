@@ -9,7 +9,7 @@ use anyhow::{Result, anyhow};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::report::{ALGOS, TaskResults};
+use super::report::{ALGOS, TaskResults, title};
 
 const PANEL: (u32, u32) = (560, 420);
 const COLORS: [RGBColor; 3] = [RGBColor(120, 120, 120), RGBColor(31, 119, 180), RGBColor(214, 39, 40)];
@@ -53,7 +53,6 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, results: &[TaskResults
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(err)?;
     for (area, t) in root.split_evenly((1, results.len())).iter().zip(results) {
-        let spec = t.task.spec();
         // (algorithm's index, its band)
         let bands: Vec<(usize, Band)> = ALGOS
             .iter()
@@ -71,7 +70,7 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, results: &[TaskResults
         let y_max = points.clone().map(|p| p.1 + p.2).chain(expert).fold(1.0, f64::max) * 1.08;
         let y_min = points.map(|p| p.1 - p.2).fold(0.0, f64::min);
         let mut chart = ChartBuilder::on(area)
-            .caption(format!("{} ({}, {})", spec.id, spec.obs_dim, spec.act_dim), ("sans-serif", 20))
+            .caption(title(t.task), ("sans-serif", 20))
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(64)

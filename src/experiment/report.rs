@@ -150,7 +150,8 @@ fn fmt_steps(steps: f64) -> String {
     if steps >= 1e6 { format!("{:.2}M", steps / 1e6) } else { format!("{:.0}k", steps / 1e3) }
 }
 
-fn title(task: &dyn Task) -> String {
+/// A task as Table 1 and the plots name it: its id and (obs dim, act dim).
+pub fn title(task: &dyn Task) -> String {
     let s = task.spec();
     format!("{} ({}, {})", s.id, s.obs_dim, s.act_dim)
 }
