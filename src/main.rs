@@ -189,6 +189,9 @@ struct DemosArgs {
     /// Sample actions instead of taking the mean.
     #[arg(long)]
     stochastic: bool,
+    /// Keep only episodes that run to the time limit (drop falls), trying further seeds.
+    #[arg(long)]
+    complete_only: bool,
     #[arg(long)]
     out: PathBuf,
 }
@@ -595,8 +598,15 @@ fn run(cli: Cli) -> Result<ExitCode> {
         }
         Command::Demos(args) => {
             let (task, actor, _) = zoo::eval::load_policy(&args.checkpoint)?;
-            let demos = Demonstrations::record(task, &actor, args.episodes, args.seed, args.stochastic)?;
-            demos.save(&args.out, &args.checkpoint.display().to_string(), args.seed)?;
+            let demos =
+                Demonstrations::record(task, &actor, args.episodes, args.seed, args.stochastic, args.complete_only)?;
+            let sampling = match (args.stochastic, args.complete_only) {
+                (false, false) => "mean actions",
+                (false, true) => "mean actions, complete episodes only",
+                (true, false) => "sampled actions",
+                (true, true) => "sampled actions, complete episodes only",
+            };
+            demos.save(&args.out, &format!("{} ({sampling})", args.checkpoint.display()), args.seed)?;
             let (mean, n) = (demos.mean_return(), demos.episode_returns.len() as f64);
             let std = (demos.episode_returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n).sqrt();
             println!(

@@ -119,3 +119,35 @@ fn demos_round_trip() {
     assert!(demos.actions.iter().all(|a| (-1.0..=1.0).contains(a)));
     assert!(demos.mean_return() > 3000.0);
 }
+
+/// A Hopper "policy" that pushes every joint to its stop, so the hopper falls.
+struct Topple;
+
+impl zoo::eval::Actor for Topple {
+    fn act(&self, _obs: &[f64], _noise: Option<&mut rand_chacha::ChaCha8Rng>) -> Result<Vec<f64>, String> {
+        Ok(vec![1.0, -1.0, 1.0])
+    }
+}
+
+#[test]
+fn complete_only_demos_are_the_unfiltered_recording_without_its_falls() {
+    use zoo::imitation::Demonstrations;
+    let (task, actor, _) = zoo::eval::load_policy(Path::new(&expert())).unwrap();
+    // The shipped Hopper expert falls in some episodes under its own noise.
+    let all = Demonstrations::record(task, &actor, 8, 500, true, false).unwrap();
+    let complete: Vec<usize> = (0..8).filter(|&j| all.episode_lengths[j] == 1000).collect();
+    assert!(!complete.is_empty() && complete.len() < 8, "lengths {:?}", all.episode_lengths);
+    // Filtering keeps exactly those episodes, in order, pair for pair.
+    let kept = Demonstrations::record(task, &actor, complete.len(), 500, true, true).unwrap();
+    assert_eq!(kept.episode_lengths, vec![1000; complete.len()]);
+    let ranges = all.trajectories();
+    let expected_obs: Vec<f64> =
+        complete.iter().flat_map(|&j| all.obs[ranges[j].start * 11..ranges[j].end * 11].to_vec()).collect();
+    assert_eq!(kept.obs, expected_obs);
+    let expected_returns: Vec<f64> = complete.iter().map(|&j| all.episode_returns[j]).collect();
+    assert_eq!(kept.episode_returns, expected_returns);
+
+    // A policy that never completes an episode is refused with the reason, not looped on.
+    let err = Demonstrations::record(task, &Topple, 2, 0, false, true).unwrap_err().to_string();
+    assert!(err.contains("only 0 of 40 episodes") && err.contains("time limit"), "{err}");
+}

@@ -141,6 +141,24 @@ fn grid_refuses_bad_input() {
     let (code, _, stderr) = zoo(&["report", "--results", &empty.display().to_string()]);
     assert_ne!(code, 0);
     assert!(stderr.contains("holds no results"), "{stderr}");
+
+    // An experts folder without the task's demonstrations: the cell says what is missing and
+    // leaves no run behind.
+    let experts = empty.join("experts");
+    std::fs::create_dir_all(&experts).unwrap();
+    std::fs::copy(repo("checkpoints/experts/hopper.safetensors"), experts.join("hopper.safetensors")).unwrap();
+    let runner = Runner {
+        zoo: PathBuf::from(env!("CARGO_BIN_EXE_zoo")),
+        root: empty.join("results"),
+        budget: 1000,
+        episodes: 1,
+        experts: experts.clone(),
+        verbose: false,
+    };
+    let cell = Cell { task: task_by_name("hopper").unwrap(), algo: Algo::Gail, seed: 0 };
+    let err = format!("{:#}", runner.run_cell(&cell).unwrap_err());
+    assert!(err.contains("no demonstrations for Hopper-v5") && err.contains("zoo demos"), "{err}");
+    assert!(!cell.dir(&empty.join("results")).exists());
     std::fs::remove_dir_all(&empty).unwrap();
 }
 

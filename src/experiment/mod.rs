@@ -112,7 +112,8 @@ pub struct Runner {
     pub budget: usize,
     /// Trajectories of each run's final evaluation (and the expert's).
     pub episodes: usize,
-    /// Where the experts are (`<task>.safetensors`); their evaluation is each task's reference.
+    /// Where the experts are (`<task>.safetensors`, whose evaluation is each task's reference)
+    /// and the demonstrations every run of the task imitates (`<task>-demos.safetensors`).
     pub experts: PathBuf,
     /// Print progress lines.
     pub verbose: bool,
@@ -126,6 +127,11 @@ impl Runner {
         if before == CellState::Done {
             return Ok(before);
         }
+        let demos = self.experts.join(format!("{}-demos.safetensors", cell.task.spec().name));
+        if !demos.exists() {
+            bail!("no demonstrations for {} at {}: record them with `zoo demos`", cell.task.spec().id, demos.display());
+        }
+        let demos = demos.display().to_string();
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         let iters = cell.iterations(self.budget).to_string();
         let seed = cell.seed.to_string();
@@ -144,6 +150,8 @@ impl Runner {
             "1",
             "--out",
             &out,
+            "--demos",
+            &demos,
         ];
         if before == CellState::Started {
             args.push("--resume");

@@ -70,13 +70,19 @@ impl Demonstrations {
             .collect()
     }
 
-    /// Records `episodes` episodes of `actor`; episode j starts from `reset(seed + j)`.
+    /// Records `episodes` episodes of `actor`; the j-th attempt starts from `reset(seed + j)`.
+    ///
+    /// With `complete_only`, an episode that ends by termination (a fall) is dropped and the
+    /// next seed is tried, so every kept trajectory runs to the time limit. Sampled (stochastic)
+    /// demonstrations are how Ho & Ermon recorded theirs; an expert that is brittle under its
+    /// own noise then needs this filter to demonstrate the task rather than its failures.
     pub fn record(
         task: &'static dyn Task,
         actor: &dyn Actor,
         episodes: usize,
         seed: u64,
         stochastic: bool,
+        complete_only: bool,
     ) -> Result<Self> {
         let mut env = MujocoEnv::new(task)?;
         let spec = task.spec();
@@ -90,25 +96,41 @@ impl Demonstrations {
             episode_lengths: Vec::new(),
             episode_returns: Vec::new(),
         };
-        for j in 0..episodes {
-            let episode_seed = seed + j as u64;
+        let max_attempts = if complete_only { 20 * episodes } else { episodes };
+        let mut attempts = 0;
+        while demos.episode_lengths.len() < episodes {
+            if attempts == max_attempts {
+                bail!(
+                    "only {} of {max_attempts} episodes of this policy ran to the time limit; {episodes} were asked \
+                     for (drop --complete-only, or record from a more robust expert)",
+                    demos.episode_lengths.len()
+                );
+            }
+            let episode_seed = seed + attempts as u64;
+            attempts += 1;
             let mut rng = ChaCha8Rng::seed_from_u64(episode_seed ^ 0xd3_0000_0000);
             env.reset(Some(episode_seed));
+            let (mut obs_rows, mut action_rows) = (Vec::new(), Vec::new());
             let (mut ret, mut len) = (0.0, 0);
-            loop {
+            let terminated = loop {
                 let obs = env.obs().to_vec();
                 let action = actor.act(&obs, stochastic.then_some(&mut rng)).map_err(anyhow::Error::msg)?;
                 let clipped: Vec<f64> =
                     action.iter().zip(low.iter().zip(&high)).map(|(a, (l, h))| a.clamp(*l, *h)).collect();
                 let step = env.step(&clipped)?;
-                demos.obs.extend_from_slice(&obs);
-                demos.actions.extend_from_slice(&clipped);
+                obs_rows.extend_from_slice(&obs);
+                action_rows.extend_from_slice(&clipped);
                 ret += step.reward;
                 len += 1;
                 if step.done() {
-                    break;
+                    break step.terminated;
                 }
+            };
+            if complete_only && terminated {
+                continue;
             }
+            demos.obs.extend_from_slice(&obs_rows);
+            demos.actions.extend_from_slice(&action_rows);
             demos.episode_lengths.push(len);
             demos.episode_returns.push(ret);
         }
