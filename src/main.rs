@@ -69,6 +69,10 @@ struct TrainArgs {
     /// Discriminator likelihood: the surrogate sum (eq. 17) or eq. 19's log-sum-exp.
     #[arg(long, value_enum)]
     likelihood: Option<Likelihood>,
+    /// Train the policy on the env's true reward instead of the discriminator's cost: a check
+    /// of what the generator settings reach when the cost is perfect.
+    #[arg(long)]
+    true_reward: bool,
     /// Output folder (default: checkpoints/runs/<env>-<algo>-s<seed>).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -438,6 +442,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             if let Some(l) = args.likelihood {
                 config.disc.likelihood = l;
             }
+            config.true_reward = args.true_reward;
             let out = args.out.unwrap_or_else(|| run_dir(spec.name, args.algo.name(), args.seed));
             let opts = TrainOptions {
                 seed: args.seed,

@@ -146,6 +146,7 @@ impl Preset {
             iterations: i.iterations,
             expert_subsample: a.expert_subsample,
             checkpoint_every: a.checkpoint_every.unwrap_or(i.checkpoint_every),
+            true_reward: false,
         }
     }
 }

@@ -364,3 +364,30 @@ fn baselines_npz_imports() {
     let err = Demonstrations::load_for(&cut, "hopper").unwrap_err();
     assert!(format!("{err:#}").contains("truncated or corrupt"), "{err:#}");
 }
+
+/// With `true_reward` the policy learns from the env's reward alone: changing the discriminator's
+/// learning rate leaves the policy untouched, while on the predictive cost it changes it.
+#[test]
+fn true_reward_policy_ignores_the_discriminator() {
+    let task = task_by_name("hopper").unwrap();
+    let demos = demos();
+    let policy_after = |true_reward: bool, disc_lr: f64| -> Vec<f64> {
+        let mut config = small_config(Algo::Gail, 3);
+        config.true_reward = true_reward;
+        config.disc.lr = disc_lr;
+        let mut trainer = zoo::imitation::trainer::Trainer::new(task, &demos, config, 4, 2).unwrap();
+        for _ in 0..3 {
+            trainer.iterate().unwrap();
+        }
+        let rollout = trainer.last_rollout().unwrap();
+        // The mean actions of the latest batch's observations fingerprint the policy.
+        let actor = zoo::eval::PolicyActor {
+            policy: trainer.agent.policy_weights().unwrap(),
+            norm: trainer.agent.obs_norm.clone(),
+        };
+        use zoo::eval::Actor;
+        rollout.obs.chunks(11).take(50).flat_map(|o| actor.act(o, None).unwrap()).collect()
+    };
+    assert_eq!(policy_after(true, 0.01), policy_after(true, 0.001));
+    assert_ne!(policy_after(false, 0.01), policy_after(false, 0.001));
+}

@@ -65,6 +65,11 @@ pub struct ImitationConfig {
     /// Keep every n-th expert pair (vanilla GAIL uses 20).
     pub expert_subsample: usize,
     pub checkpoint_every: usize,
+    /// Train the policy on the env's true reward instead of the predictive cost (the
+    /// discriminator still trains beside it). A diagnostic: what these generator settings
+    /// reach with the best possible cost, an upper bound for imitating with them.
+    #[serde(default)]
+    pub true_reward: bool,
 }
 
 pub const METRICS_HEADER: &str = "iteration,env_steps,wall_s,mean_return,disc_loss,mean_kl,entropy,cost_disagreement,\
@@ -269,7 +274,8 @@ impl Trainer {
                 }
                 Ok((stats, start.elapsed().as_secs_f64()))
             });
-            let update = agent.update(&rollout, &cost.reward(), rng);
+            let reward = if config.true_reward { rollout.rewards.clone() } else { cost.reward() };
+            let update = agent.update(&rollout, &reward, rng);
             (update, svgd.join().expect("the SVGD thread panicked"))
         });
         let update = update?;
