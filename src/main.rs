@@ -53,7 +53,8 @@ struct TrainArgs {
     particles: Option<usize>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Iterations (default: the preset's, e.g. 4001 on Hopper).
+    /// Iterations (default: the preset's, e.g. 4001 on Hopper). With --resume, the run's new
+    /// length: a finished run continues to it.
     #[arg(long)]
     iters: Option<usize>,
     /// Agent pairs per iteration (default: the algorithm's preset).
@@ -451,6 +452,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 workers: args.workers,
                 progress: true,
                 stop_after: None,
+                extend_to: if args.resume { args.iters } else { None },
             };
             let last = zoo::imitation::trainer::train(task, &demos, config, &opts)?;
             println!("{} on {}: {}", args.algo.name(), spec.id, last.display());

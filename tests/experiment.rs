@@ -109,8 +109,15 @@ fn interrupted_cell_resumes_to_the_uninterrupted_result() {
     let mut config = zoo::preset::preset("Hopper-v5").imitation_config(Algo::Bgail);
     config.iterations = cell.iterations(3000);
     let dir = cell.dir(&interrupted);
-    let opts =
-        TrainOptions { seed: 5, out: dir.clone(), resume: false, workers: 1, progress: false, stop_after: Some(1) };
+    let opts = TrainOptions {
+        seed: 5,
+        out: dir.clone(),
+        resume: false,
+        workers: 1,
+        progress: false,
+        stop_after: Some(1),
+        extend_to: None,
+    };
     train(task, &demos, config, &opts).unwrap();
     assert_eq!(cell_state(&dir), CellState::Started);
     assert_eq!(runner(&interrupted).run_cell(&cell).unwrap(), CellState::Started);

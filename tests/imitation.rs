@@ -258,6 +258,7 @@ fn resume_ends_identical_to_an_uninterrupted_run() {
             workers: 2,
             progress: false,
             stop_after,
+            extend_to: None,
         };
         train(task, &demos, small_config(algo, 4), &opts(&a, false, None)).unwrap();
         train(task, &demos, small_config(algo, 4), &opts(&b, false, Some(2))).unwrap();
@@ -281,6 +282,22 @@ fn resume_ends_identical_to_an_uninterrupted_run() {
         };
         assert_eq!(strip(&a), strip(&b));
         assert_eq!(strip(&a).len(), 5);
+
+        // A finished 2-iteration run, lengthened to 4 on resume, ends where the 4-iteration run
+        // does; it cannot be shortened below where it stands.
+        let c = scratch(&format!("extended-{}", algo.name()));
+        train(task, &demos, small_config(algo, 2), &opts(&c, false, None)).unwrap();
+        let shorten = TrainOptions { extend_to: Some(1), ..opts(&c, true, None) };
+        let err = train(task, &demos, small_config(algo, 2), &shorten).unwrap_err().to_string();
+        assert!(err.contains("at iteration 2") && err.contains("--iters 2 or more"), "{err}");
+        let extend = TrainOptions { extend_to: Some(4), ..opts(&c, true, None) };
+        train(task, &demos, small_config(algo, 2), &extend).unwrap();
+        let cc = zoo::checkpoint::Checkpoint::load(&c.join("last.safetensors")).unwrap();
+        assert_eq!(cc.meta("iteration"), Some("4"));
+        for (name, t) in &ca.tensors {
+            assert!(t == &cc.tensors[name], "{}: tensor {name} differs after extending", algo.name());
+        }
+        assert_eq!(strip(&a), strip(&c));
     }
 }
 
@@ -288,7 +305,15 @@ fn resume_ends_identical_to_an_uninterrupted_run() {
 fn resuming_from_a_corrupt_checkpoint_fails_clearly() {
     let task = task_by_name("hopper").unwrap();
     let out = scratch("corrupt");
-    let opts = TrainOptions { seed: 1, out: out.clone(), resume: false, workers: 1, progress: false, stop_after: None };
+    let opts = TrainOptions {
+        seed: 1,
+        out: out.clone(),
+        resume: false,
+        workers: 1,
+        progress: false,
+        stop_after: None,
+        extend_to: None,
+    };
     train(task, &demos(), small_config(Algo::Gail, 1), &opts).unwrap();
     let last = out.join("last.safetensors");
     let bytes = std::fs::read(&last).unwrap();
@@ -307,6 +332,7 @@ fn demonstrations_of_another_task_are_refused() {
         workers: 1,
         progress: false,
         stop_after: None,
+        extend_to: None,
     };
     let mut config = small_config(Algo::Gail, 1);
     config.n_envs = 2;

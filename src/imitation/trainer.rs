@@ -87,6 +87,8 @@ pub struct TrainOptions {
     pub progress: bool,
     /// Stop after this iteration even if the run is longer (for tests of resuming).
     pub stop_after: Option<usize>,
+    /// On resume, lengthen the run to this many iterations, so a finished run goes on.
+    pub extend_to: Option<usize>,
 }
 
 /// Expert pairs as the discriminator sees them, with their trajectories.
@@ -419,7 +421,18 @@ pub fn train(
     // The trainer checks its inputs first, so a refused run leaves no output folder behind.
     let mut trainer = if opts.resume && last.exists() {
         let ckpt = Checkpoint::load(&last)?;
-        let t = Trainer::resume(&ckpt, &last.display().to_string(), demos, opts.workers)?;
+        let mut t = Trainer::resume(&ckpt, &last.display().to_string(), demos, opts.workers)?;
+        if let Some(n) = opts.extend_to {
+            if n < t.iteration {
+                bail!(
+                    "{} is at iteration {}; it cannot be shortened to {n} (pass --iters {} or more)",
+                    last.display(),
+                    t.iteration,
+                    t.iteration
+                );
+            }
+            t.config.iterations = n;
+        }
         crate::rl::expert::truncate_metrics(&metrics_path, t.iteration, METRICS_HEADER)?;
         t
     } else {
