@@ -607,12 +607,9 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let (task, actor, _) = zoo::eval::load_policy(&args.checkpoint)?;
             let demos =
                 Demonstrations::record(task, &actor, args.episodes, args.seed, args.stochastic, args.complete_only)?;
-            let sampling = match (args.stochastic, args.complete_only) {
-                (false, false) => "mean actions",
-                (false, true) => "mean actions, complete episodes only",
-                (true, false) => "sampled actions",
-                (true, true) => "sampled actions, complete episodes only",
-            };
+            let actions = if args.stochastic { "sampled actions" } else { "mean actions" };
+            let sampling =
+                if args.complete_only { format!("{actions}, complete episodes only") } else { actions.into() };
             demos.save(&args.out, &format!("{} ({sampling})", args.checkpoint.display()), args.seed)?;
             let (mean, n) = (demos.mean_return(), demos.episode_returns.len() as f64);
             let std = (demos.episode_returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n).sqrt();
