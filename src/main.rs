@@ -465,8 +465,9 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let mut cells = grid.cells();
             if args.list {
                 for (i, cell) in cells.iter().enumerate() {
-                    let state = cell_state(&cell.dir(&args.out));
-                    println!("{i:>4}  {:<28} {:>6} iters  {state:?}", cell.label(), cell.iterations(args.budget));
+                    let iterations = cell.iterations(args.budget);
+                    let state = cell_state(&cell.dir(&args.out), iterations);
+                    println!("{i:>4}  {:<28} {iterations:>6} iters  {state}", cell.label());
                 }
                 return Ok(ExitCode::SUCCESS);
             }

@@ -38,7 +38,7 @@ fn grid_writes_one_folder_per_cell_and_skips_finished_ones() {
     let cells = ["gail-s0", "gail-s1", "bgail-s0", "bgail-s1"];
     for cell in cells {
         let dir = out.join("hopper").join(cell);
-        assert_eq!(cell_state(&dir), CellState::Done, "{cell}");
+        assert_eq!(cell_state(&dir, 2), CellState::Done, "{cell}");
         // Two iterations of 1000 pairs, a header line.
         let metrics = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
         assert_eq!(metrics.lines().count(), 3, "{metrics}");
@@ -119,7 +119,7 @@ fn interrupted_cell_resumes_to_the_uninterrupted_result() {
         extend_to: None,
     };
     train(task, &demos, config, &opts).unwrap();
-    assert_eq!(cell_state(&dir), CellState::Started);
+    assert_eq!(cell_state(&dir, 3), CellState::Started);
     assert_eq!(runner(&interrupted).run_cell(&cell).unwrap(), CellState::Started);
 
     let (a, b) = (metrics_without_wall(&cell.dir(&straight)), metrics_without_wall(&dir));
@@ -133,6 +133,60 @@ fn interrupted_cell_resumes_to_the_uninterrupted_result() {
     assert_eq!(eval(&cell.dir(&straight)), eval(&dir));
     std::fs::remove_dir_all(&straight).unwrap();
     std::fs::remove_dir_all(&interrupted).unwrap();
+}
+
+/// A finished cell is lengthened when the budget grows, and ends as a run made at that budget
+/// from the start does: resumed from its checkpoint, or retrained where the checkpoint is gone.
+#[test]
+fn finished_cell_lengthens_when_the_budget_grows() {
+    let roots = [scratch("long"), scratch("lengthened"), scratch("rebuilt")];
+    let cell = Cell { task: task_by_name("hopper").unwrap(), algo: Algo::Gail, seed: 3 };
+    let runner = |root: &Path, budget: usize| Runner {
+        zoo: PathBuf::from(env!("CARGO_BIN_EXE_zoo")),
+        root: root.to_path_buf(),
+        budget,
+        episodes: 2,
+        experts: repo("checkpoints/experts"),
+        verbose: false,
+    };
+    assert_eq!(runner(&roots[0], 3000).run_cell(&cell).unwrap(), CellState::Fresh);
+    for root in &roots[1..] {
+        assert_eq!(runner(root, 2000).run_cell(&cell).unwrap(), CellState::Fresh);
+        let dir = cell.dir(root);
+        assert_eq!(cell_state(&dir, 2), CellState::Done);
+        assert_eq!(cell_state(&dir, 3), CellState::Shorter { trained: 2 });
+        // A smaller budget leaves a longer run alone.
+        assert_eq!(runner(root, 1000).run_cell(&cell).unwrap(), CellState::Done);
+    }
+    // As results are shipped: metrics and evaluation, no checkpoints.
+    for entry in std::fs::read_dir(cell.dir(&roots[2])).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "safetensors") {
+            std::fs::remove_file(path).unwrap();
+        }
+    }
+    let eval = |d: &Path| std::fs::read_to_string(d.join("eval.json")).unwrap();
+    let short_eval = eval(&cell.dir(&roots[1]));
+    let long = metrics_without_wall(&cell.dir(&roots[0]));
+    assert_eq!(long.len(), 4);
+    for root in &roots[1..] {
+        assert_eq!(runner(root, 3000).run_cell(&cell).unwrap(), CellState::Shorter { trained: 2 });
+        let dir = cell.dir(root);
+        assert_eq!(cell_state(&dir, 3), CellState::Done);
+        let lengthened = metrics_without_wall(&dir);
+        // Row 2 of the shorter run also holds the evaluation it made when it ended there.
+        let without_eval = |r: &str| r.rsplit_once(',').unwrap().0.to_string();
+        assert_eq!(
+            lengthened.iter().map(|r| without_eval(r)).collect::<Vec<_>>(),
+            long.iter().map(|r| without_eval(r)).collect::<Vec<_>>()
+        );
+        assert_eq!(lengthened[3], long[3]);
+        assert_eq!(eval(&dir), eval(&cell.dir(&roots[0])));
+    }
+    assert_ne!(short_eval, eval(&cell.dir(&roots[0])), "the evaluation was redone after lengthening");
+    for root in &roots {
+        std::fs::remove_dir_all(root).unwrap();
+    }
 }
 
 #[test]

@@ -5,7 +5,9 @@
 //! followed by its 50-trajectory `zoo eval` into `eval.json`. The cells run as child processes
 //! of this binary, one per core, each with one env worker, so a run is the same whether it was
 //! started by the grid, by hand, or by a cluster's job array (`--index`). A cell with an
-//! `eval.json` is finished and skipped; one with a `last.safetensors` resumes exactly.
+//! `eval.json` is finished and skipped; one with a `last.safetensors` resumes exactly. A finished
+//! cell trained for fewer iterations than a larger `--budget` asks is lengthened (resumed past its
+//! end, or retrained where its checkpoint is gone, which ends the same) and evaluated again.
 
 pub mod plot;
 pub mod report;
@@ -82,25 +84,50 @@ impl Grid {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CellState {
-    /// Trained and evaluated: `eval.json` is there.
+    /// Trained to (at least) the budget and evaluated: `eval.json` is there.
     Done,
+    /// Trained and evaluated, but for fewer iterations than the budget now asks: it is lengthened.
+    Shorter {
+        trained: usize,
+    },
     /// Started: it resumes from `last.safetensors`.
     Started,
     Fresh,
 }
 
-pub fn cell_state(dir: &Path) -> CellState {
+impl std::fmt::Display for CellState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            CellState::Done => write!(f, "Done"),
+            CellState::Shorter { trained } => write!(f, "Shorter (trained {trained} iters)"),
+            CellState::Started => write!(f, "Started"),
+            CellState::Fresh => write!(f, "Fresh"),
+        }
+    }
+}
+
+/// The state of the cell in `dir` for a run of `iterations` iterations.
+pub fn cell_state(dir: &Path, iterations: usize) -> CellState {
     let evaluated = std::fs::read_to_string(dir.join("eval.json"))
         .ok()
         .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())
         .is_some_and(|v| v["mean"].is_number());
     if evaluated {
-        CellState::Done
+        match trained_iterations(&dir.join("metrics.csv")) {
+            Some(trained) if trained < iterations => CellState::Shorter { trained },
+            _ => CellState::Done,
+        }
     } else if dir.join("last.safetensors").exists() {
         CellState::Started
     } else {
         CellState::Fresh
     }
+}
+
+/// The iteration of a `metrics.csv`'s last row: how far the run was trained.
+fn trained_iterations(metrics: &Path) -> Option<usize> {
+    let text = std::fs::read_to_string(metrics).ok()?;
+    text.lines().skip(1).last()?.split(',').next()?.parse().ok()
 }
 
 /// How the grid's cells are run.
@@ -123,7 +150,8 @@ impl Runner {
     /// Trains and evaluates one cell, or finishes what an earlier, interrupted call started.
     pub fn run_cell(&self, cell: &Cell) -> Result<CellState> {
         let dir = cell.dir(&self.root);
-        let before = cell_state(&dir);
+        let iterations = cell.iterations(self.budget);
+        let before = cell_state(&dir, iterations);
         if before == CellState::Done {
             return Ok(before);
         }
@@ -133,7 +161,7 @@ impl Runner {
         }
         let demos = demos.display().to_string();
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-        let iters = cell.iterations(self.budget).to_string();
+        let iters = iterations.to_string();
         let seed = cell.seed.to_string();
         let out = dir.display().to_string();
         let mut args = vec![
@@ -153,7 +181,9 @@ impl Runner {
             "--demos",
             &demos,
         ];
-        if before == CellState::Started {
+        // `--resume --iters N` also carries a finished run on to N iterations. Without a checkpoint
+        // (results copied without them) the run is retrained from its seed, which ends the same.
+        if dir.join("last.safetensors").exists() {
             args.push("--resume");
         }
         let log = std::fs::OpenOptions::new().create(true).append(true).open(dir.join("train.log"))?;
@@ -229,6 +259,11 @@ impl Runner {
                         let result = self.run_cell(cell);
                         let status = match &result {
                             Ok(CellState::Done) => "finished earlier, skipped".to_string(),
+                            Ok(CellState::Shorter { trained }) => format!(
+                                "lengthened from {trained} to {} iterations in {:.0} s",
+                                cell.iterations(self.budget),
+                                t.elapsed().as_secs_f64()
+                            ),
                             Ok(CellState::Started) => {
                                 format!("resumed and finished in {:.0} s", t.elapsed().as_secs_f64())
                             }
