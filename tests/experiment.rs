@@ -28,6 +28,28 @@ fn metrics_without_wall(dir: &Path) -> Vec<String> {
         .collect()
 }
 
+/// Those rows without their last column, `eval_return`: a run that ended (or checkpointed) at a
+/// row evaluated there, where a longer straight run did not.
+fn without_eval(rows: &[String]) -> Vec<String> {
+    rows.iter().map(|r| r.rsplit_once(',').unwrap().0.to_string()).collect()
+}
+
+fn eval_json(dir: &Path) -> String {
+    std::fs::read_to_string(dir.join("eval.json")).unwrap()
+}
+
+/// A grid runner over `root` at `budget` env steps per run, on the shipped experts.
+fn runner(root: &Path, budget: usize) -> Runner {
+    Runner {
+        zoo: PathBuf::from(env!("CARGO_BIN_EXE_zoo")),
+        root: root.to_path_buf(),
+        budget,
+        episodes: 2,
+        experts: repo("checkpoints/experts"),
+        verbose: false,
+    }
+}
+
 #[test]
 fn grid_writes_one_folder_per_cell_and_skips_finished_ones() {
     let out = scratch("grid");
@@ -43,8 +65,7 @@ fn grid_writes_one_folder_per_cell_and_skips_finished_ones() {
         let metrics = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
         assert_eq!(metrics.lines().count(), 3, "{metrics}");
         assert!(metrics.lines().last().unwrap().starts_with("2,2000,"), "{metrics}");
-        let eval: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap();
+        let eval: serde_json::Value = serde_json::from_str(&eval_json(&dir)).unwrap();
         assert_eq!(eval["episodes"], 2);
     }
     let expert: serde_json::Value =
@@ -94,15 +115,7 @@ fn interrupted_cell_resumes_to_the_uninterrupted_result() {
     let (straight, interrupted) = (scratch("straight"), scratch("interrupted"));
     let task = task_by_name("hopper").unwrap();
     let cell = Cell { task, algo: Algo::Bgail, seed: 5 };
-    let runner = |root: &Path| Runner {
-        zoo: PathBuf::from(env!("CARGO_BIN_EXE_zoo")),
-        root: root.to_path_buf(),
-        budget: 3000,
-        episodes: 2,
-        experts: repo("checkpoints/experts"),
-        verbose: false,
-    };
-    assert_eq!(runner(&straight).run_cell(&cell).unwrap(), CellState::Fresh);
+    assert_eq!(runner(&straight, 3000).run_cell(&cell).unwrap(), CellState::Fresh);
 
     // The first iteration of the same run, as `zoo train` would have left it when killed.
     let demos = Demonstrations::load_for(&repo("checkpoints/experts/hopper-demos.safetensors"), "Hopper-v5").unwrap();
@@ -120,17 +133,14 @@ fn interrupted_cell_resumes_to_the_uninterrupted_result() {
     };
     train(task, &demos, config, &opts).unwrap();
     assert_eq!(cell_state(&dir, 3), CellState::Started);
-    assert_eq!(runner(&interrupted).run_cell(&cell).unwrap(), CellState::Started);
+    assert_eq!(runner(&interrupted, 3000).run_cell(&cell).unwrap(), CellState::Started);
 
     let (a, b) = (metrics_without_wall(&cell.dir(&straight)), metrics_without_wall(&dir));
     assert_eq!(a.len(), 4);
     // Row 1 of the interrupted run also holds the evaluation made when it checkpointed.
-    let without_eval =
-        |rows: &[String]| -> Vec<String> { rows.iter().map(|r| r.rsplit_once(',').unwrap().0.to_string()).collect() };
     assert_eq!(without_eval(&a), without_eval(&b));
     assert_eq!(a[3], b[3]);
-    let eval = |d: &Path| std::fs::read_to_string(d.join("eval.json")).unwrap();
-    assert_eq!(eval(&cell.dir(&straight)), eval(&dir));
+    assert_eq!(eval_json(&cell.dir(&straight)), eval_json(&dir));
     std::fs::remove_dir_all(&straight).unwrap();
     std::fs::remove_dir_all(&interrupted).unwrap();
 }
@@ -141,14 +151,6 @@ fn interrupted_cell_resumes_to_the_uninterrupted_result() {
 fn finished_cell_lengthens_when_the_budget_grows() {
     let roots = [scratch("long"), scratch("lengthened"), scratch("rebuilt")];
     let cell = Cell { task: task_by_name("hopper").unwrap(), algo: Algo::Gail, seed: 3 };
-    let runner = |root: &Path, budget: usize| Runner {
-        zoo: PathBuf::from(env!("CARGO_BIN_EXE_zoo")),
-        root: root.to_path_buf(),
-        budget,
-        episodes: 2,
-        experts: repo("checkpoints/experts"),
-        verbose: false,
-    };
     assert_eq!(runner(&roots[0], 3000).run_cell(&cell).unwrap(), CellState::Fresh);
     for root in &roots[1..] {
         assert_eq!(runner(root, 2000).run_cell(&cell).unwrap(), CellState::Fresh);
@@ -165,8 +167,7 @@ fn finished_cell_lengthens_when_the_budget_grows() {
             std::fs::remove_file(path).unwrap();
         }
     }
-    let eval = |d: &Path| std::fs::read_to_string(d.join("eval.json")).unwrap();
-    let short_eval = eval(&cell.dir(&roots[1]));
+    let short_eval = eval_json(&cell.dir(&roots[1]));
     let long = metrics_without_wall(&cell.dir(&roots[0]));
     assert_eq!(long.len(), 4);
     for root in &roots[1..] {
@@ -175,15 +176,11 @@ fn finished_cell_lengthens_when_the_budget_grows() {
         assert_eq!(cell_state(&dir, 3), CellState::Done);
         let lengthened = metrics_without_wall(&dir);
         // Row 2 of the shorter run also holds the evaluation it made when it ended there.
-        let without_eval = |r: &str| r.rsplit_once(',').unwrap().0.to_string();
-        assert_eq!(
-            lengthened.iter().map(|r| without_eval(r)).collect::<Vec<_>>(),
-            long.iter().map(|r| without_eval(r)).collect::<Vec<_>>()
-        );
+        assert_eq!(without_eval(&lengthened), without_eval(&long));
         assert_eq!(lengthened[3], long[3]);
-        assert_eq!(eval(&dir), eval(&cell.dir(&roots[0])));
+        assert_eq!(eval_json(&dir), eval_json(&cell.dir(&roots[0])));
     }
-    assert_ne!(short_eval, eval(&cell.dir(&roots[0])), "the evaluation was redone after lengthening");
+    assert_ne!(short_eval, eval_json(&cell.dir(&roots[0])), "the evaluation was redone after lengthening");
     for root in &roots {
         std::fs::remove_dir_all(root).unwrap();
     }
