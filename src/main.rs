@@ -70,6 +70,10 @@ struct TrainArgs {
     /// Discriminator likelihood: the surrogate sum (eq. 17) or eq. 19's log-sum-exp.
     #[arg(long, value_enum)]
     likelihood: Option<Likelihood>,
+    /// The input normalisers' std floor: sqrt(var + 1e-8) or baselines' sqrt(max(var, 1e-2))
+    /// (default: the task's preset).
+    #[arg(long, value_enum)]
+    norm_floor: Option<zoo::nn::StdFloor>,
     /// Train the policy on the env's true reward instead of the discriminator's cost: a check
     /// of what the generator settings reach when the cost is perfect.
     #[arg(long)]
@@ -442,6 +446,10 @@ fn run(cli: Cli) -> Result<ExitCode> {
             }
             if let Some(l) = args.likelihood {
                 config.disc.likelihood = l;
+            }
+            if let Some(f) = args.norm_floor {
+                config.agent.norm_floor = f;
+                config.disc.norm_floor = f;
             }
             config.true_reward = args.true_reward;
             let out = args.out.unwrap_or_else(|| run_dir(spec.name, args.algo.name(), args.seed));

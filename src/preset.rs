@@ -5,6 +5,7 @@ use serde::Deserialize;
 
 use crate::imitation::discriminator::{DiscConfig, Likelihood};
 use crate::imitation::trainer::{Algo, ImitationConfig};
+use crate::nn::StdFloor;
 use crate::rl::{AgentConfig, TrpoConfig};
 
 /// Training an expert by TRPO on the true reward (`zoo expert`).
@@ -27,6 +28,7 @@ pub struct ExpertPreset {
     pub value_epochs: usize,
     pub value_minibatch: usize,
     pub checkpoint_every: usize,
+    pub norm_floor: StdFloor,
 }
 
 impl ExpertPreset {
@@ -47,6 +49,7 @@ impl ExpertPreset {
             value_lr: self.value_lr,
             value_epochs: self.value_epochs,
             value_minibatch: self.value_minibatch,
+            norm_floor: self.norm_floor,
         }
     }
 }
@@ -65,6 +68,8 @@ pub struct AlgoPreset {
     pub state_dependent_std: bool,
     pub batch: usize,
     pub expert_subsample: usize,
+    /// Average each class's log-likelihood over its pairs instead of summing it.
+    pub class_means: bool,
     /// Iterations between checkpoints (and learning-curve evaluations), where it differs from
     /// the task's: vanilla GAIL's 50 000-pair iterations are 50 of the others.
     #[serde(default)]
@@ -90,6 +95,8 @@ pub struct ImitationPreset {
     pub value_lr: f64,
     pub value_epochs: usize,
     pub value_minibatch: usize,
+    /// The std floor of the policy's and the discriminator's input normalisers.
+    pub norm_floor: StdFloor,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -131,6 +138,7 @@ impl Preset {
                 value_lr: i.value_lr,
                 value_epochs: i.value_epochs,
                 value_minibatch: i.value_minibatch,
+                norm_floor: i.norm_floor,
             },
             disc: DiscConfig {
                 particles: a.particles,
@@ -140,6 +148,8 @@ impl Preset {
                 entropy_bonus: a.entropy_bonus,
                 likelihood: a.likelihood,
                 prior_std: a.prior_std,
+                class_means: a.class_means,
+                norm_floor: i.norm_floor,
             },
             batch: a.batch,
             n_envs: i.n_envs,

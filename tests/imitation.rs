@@ -100,8 +100,8 @@ fn discriminator_loss_falls_on_separable_data() {
     d.update_norm(&ao, &aa);
     d.update_norm(&eo, &ea);
     let seg: Vec<Vec<usize>> = vec![(0..200).collect()];
-    let agent = Pairs { obs: &ao, actions: &aa, segments: &seg };
-    let expert = Pairs { obs: &eo, actions: &ea, segments: &seg };
+    let agent = Pairs::new(&ao, &aa, &seg);
+    let expert = Pairs::new(&eo, &ea, &seg);
     let first = d.svgd_step(&agent, &expert).unwrap();
     let mut last = first;
     for _ in 0..30 {
@@ -181,8 +181,8 @@ fn eq19_objective_matches_a_direct_computation() {
     d.update_norm(&eo, &ea);
     let agent_segments = vec![vec![0, 1, 2], vec![3, 4], vec![5, 6]];
     let expert_segments = vec![vec![0, 1, 2, 3], vec![4, 5]];
-    let agent = Pairs { obs: &ao, actions: &aa, segments: &agent_segments };
-    let expert = Pairs { obs: &eo, actions: &ea, segments: &expert_segments };
+    let agent = Pairs::new(&ao, &aa, &agent_segments);
+    let expert = Pairs::new(&eo, &ea, &expert_segments);
     let (objective, _) = d.objective(&agent, &expert).unwrap();
     let ours = zoo::nn::to_f64(&objective).unwrap();
     let la = particle_logits(&d, &ao, &aa);
@@ -213,7 +213,7 @@ fn gaussian_prior_adds_its_gradient() {
     with_prior.config.prior_std = Some(2.0);
     let (o, a) = blob(10, 0.0, &mut rng);
     let seg = vec![(0..10).collect::<Vec<_>>()];
-    let pairs = Pairs { obs: &o, actions: &a, segments: &seg };
+    let pairs = Pairs::new(&o, &a, &seg);
     let (g0, _) = plain.grad_log_posterior(&pairs, &pairs).unwrap();
     let (g1, _) = with_prior.grad_log_posterior(&pairs, &pairs).unwrap();
     let phi = plain.nets.particles().unwrap();

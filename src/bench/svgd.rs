@@ -38,7 +38,7 @@ pub fn bench_svgd(obs_dim: usize, act_dim: usize, particles: usize, pairs: usize
     let obs: Vec<f64> = (0..pairs * obs_dim).map(|i| (i as f64 * 0.37).sin()).collect();
     let act: Vec<f64> = (0..pairs * act_dim).map(|i| (i as f64 * 0.11).cos()).collect();
     let segments = vec![(0..pairs).collect::<Vec<_>>()];
-    let p = Pairs { obs: &obs, actions: &act, segments: &segments };
+    let p = Pairs::new(&obs, &act, &segments);
     let (mut b, mut s) = (Vec::new(), Vec::new());
     for _ in 0..repeats + 1 {
         let (r, t) = time(|| batched.svgd_step(&p, &p));

@@ -12,7 +12,7 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use super::svgd::Svgd;
-use crate::nn::{RunningNorm, StackedMlp, matrix, to_f64};
+use crate::nn::{RunningNorm, StackedMlp, StdFloor, matrix, to_f64};
 
 /// How the log-likelihood of the discriminator parameters is formed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -22,7 +22,8 @@ pub enum Likelihood {
     /// pairs and log(1 − D) on expert pairs.
     Surrogate,
     /// Eq. 19: log-sum-exp over trajectories of each trajectory's summed log-likelihood,
-    /// separately for agent and expert trajectories.
+    /// separately for agent and expert trajectories. The agent's trajectories are pieces of
+    /// episodes cut at the batch's edges, each weighed to a common length (see [`Pairs`]).
     LogSumExp,
 }
 
@@ -38,6 +39,16 @@ pub struct DiscConfig {
     pub likelihood: Likelihood,
     /// σ of an isotropic Gaussian prior N(0, σ² I) on each particle; `None` is uninformative.
     pub prior_std: Option<f64>,
+    /// Average each class's surrogate log-likelihood over its pairs, as Ho & Ermon and baselines
+    /// do, instead of summing it, as the BGAIL authors do. Sums suit batches of about equal
+    /// size; vanilla GAIL's 50 000 agent pairs against ~1 250 sub-sampled expert pairs need
+    /// means, or the agent class outweighs the expert's 40 to 1. (Absent in configs written
+    /// before it existed: sums.)
+    #[serde(default)]
+    pub class_means: bool,
+    /// The input normaliser's std floor (absent in configs written before it existed).
+    #[serde(default)]
+    pub norm_floor: StdFloor,
 }
 
 impl Default for DiscConfig {
@@ -51,16 +62,30 @@ impl Default for DiscConfig {
             entropy_bonus: 1e-3,
             likelihood: Likelihood::Surrogate,
             prior_std: None,
+            class_means: false,
+            norm_floor: StdFloor::Baselines,
         }
     }
 }
 
-/// A batch of labelled pairs for the likelihood: normalised inputs and, for eq. 19, the
-/// trajectory segments (index lists) they form.
+/// A batch of labelled pairs for the likelihood: raw inputs and, for eq. 19, the trajectory
+/// segments (index lists) they form.
 pub struct Pairs<'a> {
     pub obs: &'a [f64],
     pub actions: &'a [f64],
     pub segments: &'a [Vec<usize>],
+    /// Where the segments are pieces of episodes (the agent's, cut at the batch's edges), eq. 19
+    /// weighs each piece n by `length / |n|`: it stands for a whole episode of this length at
+    /// its per-step mean. A plain sum would let the shortest piece, whose sum is the least
+    /// negative, decide the log-sum-exp. `None` sums complete trajectories as they are.
+    pub piece_length: Option<f64>,
+}
+
+impl<'a> Pairs<'a> {
+    /// Complete trajectories (or, for the surrogate, any pairs).
+    pub fn new(obs: &'a [f64], actions: &'a [f64], segments: &'a [Vec<usize>]) -> Self {
+        Self { obs, actions, segments, piece_length: None }
+    }
 }
 
 /// The cost of a batch of pairs under every particle.
@@ -122,10 +147,14 @@ fn logsumexp(x: &Tensor) -> Result<Tensor> {
 
 impl Discriminator {
     pub fn new(obs_dim: usize, act_dim: usize, config: DiscConfig, dtype: DType, rng: &mut impl Rng) -> Result<Self> {
+        if config.class_means && config.likelihood == Likelihood::LogSumExp {
+            candle_core::bail!("class means apply to the surrogate likelihood only, not to eq. 19's log-sum-exp");
+        }
         // The authors initialise the logit layer at scale √2.
         let nets = StackedMlp::new(config.particles, obs_dim + act_dim, &config.hidden, 1, 2f64.sqrt(), dtype, rng)?;
         let svgd = Svgd::new(config.particles, nets.particle_len(), config.lr);
-        Ok(Self { config, nets, norm: RunningNorm::new(obs_dim + act_dim), svgd, obs_dim, act_dim })
+        let norm = RunningNorm::new(obs_dim + act_dim, config.norm_floor);
+        Ok(Self { config, nets, norm, svgd, obs_dim, act_dim })
     }
 
     pub fn k(&self) -> usize {
@@ -191,9 +220,11 @@ impl Discriminator {
         let ll_expert = softplus(&le.neg()?)?.neg()?;
         let sum_over = |ll: &Tensor, pairs: &Pairs| -> Result<Tensor> {
             match self.config.likelihood {
+                Likelihood::Surrogate if self.config.class_means => ll.mean(D::Minus1),
                 Likelihood::Surrogate => ll.sum(D::Minus1),
                 Likelihood::LogSumExp => {
-                    logsumexp(&ll.matmul(&segment_matrix(pairs.segments, ll.dim(1)?, ll.dtype())?)?)
+                    let weights = segment_matrix(pairs.segments, pairs.piece_length, ll.dim(1)?, ll.dtype())?;
+                    logsumexp(&ll.matmul(&weights)?)
                 }
             }
         };
@@ -239,13 +270,14 @@ impl Discriminator {
     }
 }
 
-/// `[B, S]` with a 1 where pair b belongs to segment s: multiplying per-pair values by it sums
-/// them per trajectory.
-fn segment_matrix(segments: &[Vec<usize>], pairs: usize, dtype: DType) -> Result<Tensor> {
+/// `[B, S]`, nonzero where pair b belongs to segment s: multiplying per-pair values by it sums
+/// them per trajectory. The weight is 1, or `length / |s|` for pieces of episodes.
+fn segment_matrix(segments: &[Vec<usize>], piece_length: Option<f64>, pairs: usize, dtype: DType) -> Result<Tensor> {
     let mut m = vec![0.0; pairs * segments.len()];
     for (s, seg) in segments.iter().enumerate() {
+        let w = piece_length.map_or(1.0, |l| l / seg.len() as f64);
         for &b in seg {
-            m[b * segments.len() + s] = 1.0;
+            m[b * segments.len() + s] = w;
         }
     }
     matrix(&m, pairs, segments.len(), dtype)

@@ -96,6 +96,9 @@ struct ExpertData {
     obs: Vec<f64>,
     actions: Vec<f64>,
     trajectories: Vec<Vec<usize>>,
+    /// Mean length of the demonstrated episodes, in env steps: the length eq. 19 weighs the
+    /// agent's pieces of episodes to.
+    mean_length: f64,
 }
 
 impl ExpertData {
@@ -110,7 +113,9 @@ impl ExpertData {
             }
             trajectories.push(traj);
         }
-        Self { obs, actions, trajectories }
+        let episodes = demos.trajectories();
+        let mean_length = episodes.iter().map(|r| r.len()).sum::<usize>() as f64 / episodes.len().max(1) as f64;
+        Self { obs, actions, trajectories, mean_length }
     }
 
     /// About `n` expert pairs for one discriminator step: uniformly drawn pairs for the
@@ -264,7 +269,12 @@ impl Trainer {
         let (update, disc_result) = std::thread::scope(|scope| {
             let svgd = scope.spawn(|| -> Result<(DiscStats, f64)> {
                 let start = Instant::now();
-                let agent_pairs = Pairs { obs: &rollout.obs, actions: &rollout.applied_actions, segments: &segments };
+                let agent_pairs = Pairs {
+                    obs: &rollout.obs,
+                    actions: &rollout.applied_actions,
+                    segments: &segments,
+                    piece_length: Some(expert.mean_length),
+                };
                 let mut stats = DiscStats::default();
                 for step in 0..config.disc.updates {
                     let (eo, ea, es) = expert.draw(n, config.disc.likelihood, spec.obs_dim, spec.act_dim, disc_rng);
@@ -272,7 +282,7 @@ impl Trainer {
                         disc.update_norm(&rollout.obs, &rollout.applied_actions);
                         disc.update_norm(&eo, &ea);
                     }
-                    stats = disc.svgd_step(&agent_pairs, &Pairs { obs: &eo, actions: &ea, segments: &es })?;
+                    stats = disc.svgd_step(&agent_pairs, &Pairs::new(&eo, &ea, &es))?;
                 }
                 Ok((stats, start.elapsed().as_secs_f64()))
             });

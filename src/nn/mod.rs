@@ -16,7 +16,7 @@ pub mod tanh;
 
 pub use adam::Adam;
 pub use mlp::{Linear, Mlp};
-pub use normalizer::RunningNorm;
+pub use normalizer::{RunningNorm, StdFloor};
 pub use params::Params;
 pub use policy::{GaussianPolicy, LogStd};
 pub use stacked::StackedMlp;

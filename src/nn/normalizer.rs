@@ -1,5 +1,34 @@
 //! Running mean and variance of observations, used to standardise network inputs.
 
+use serde::{Deserialize, Serialize};
+
+/// How the standard deviation that divides the inputs is kept away from zero.
+///
+/// The floor decides what a rarely nonzero feature becomes: Ant's and Humanoid's contact
+/// forces are zero in 90–98% of steps, so their variance is tiny and, divided by
+/// sqrt(var + 1e-8), their rare nonzero values land on the ±5 clip.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum StdFloor {
+    /// std = sqrt(var + 1e-8). zoo's first choice; the runs and checkpoints made before the
+    /// choice existed use it, so it is what a config without the field means.
+    #[default]
+    Epsilon,
+    /// std = sqrt(max(var, 1e-2)), a floor of 0.1: baselines' `RunningMeanStd`, which the BGAIL
+    /// authors' policy and discriminator use.
+    Baselines,
+}
+
+impl StdFloor {
+    /// The divisor for a feature of variance `var`.
+    pub fn std(self, var: f64) -> f64 {
+        match self {
+            StdFloor::Epsilon => (var + 1e-8).sqrt(),
+            StdFloor::Baselines => var.max(1e-2).sqrt(),
+        }
+    }
+}
+
 /// Standardises inputs with a running mean/std over everything seen so far, clipped to ±5.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunningNorm {
@@ -7,15 +36,15 @@ pub struct RunningNorm {
     /// Population variance of what was seen.
     pub var: Vec<f64>,
     pub count: f64,
+    pub floor: StdFloor,
 }
 
 /// Standardised inputs are clipped to ±CLIP (DESIGN.md §4).
 pub const CLIP: f64 = 5.0;
-const EPS: f64 = 1e-8;
 
 impl RunningNorm {
-    pub fn new(dim: usize) -> Self {
-        Self { mean: vec![0.0; dim], var: vec![1.0; dim], count: 0.0 }
+    pub fn new(dim: usize, floor: StdFloor) -> Self {
+        Self { mean: vec![0.0; dim], var: vec![1.0; dim], count: 0.0, floor }
     }
 
     pub fn dim(&self) -> usize {
@@ -60,11 +89,13 @@ impl RunningNorm {
         self.count = total;
     }
 
-    /// `clip((x − mean) / sqrt(var + ε), −5, 5)` for each row, in place.
+    /// `clip((x − mean) / std, −5, 5)` for each row, in place, with std floored as
+    /// [`StdFloor`] says.
     pub fn normalize_in_place(&self, rows: &mut [f64]) {
+        let std: Vec<f64> = self.var.iter().map(|&v| self.floor.std(v)).collect();
         for row in rows.chunks_mut(self.dim()) {
-            for ((x, m), v) in row.iter_mut().zip(&self.mean).zip(&self.var) {
-                *x = ((*x - m) / (v + EPS).sqrt()).clamp(-CLIP, CLIP);
+            for ((x, m), s) in row.iter_mut().zip(&self.mean).zip(&std) {
+                *x = ((*x - m) / s).clamp(-CLIP, CLIP);
             }
         }
     }
@@ -83,7 +114,7 @@ mod tests {
     #[test]
     fn batched_updates_equal_one_pass_statistics() {
         let data: Vec<f64> = (0..300).map(|i| ((i * 37 % 101) as f64).sin() * 3.0 + (i % 3) as f64).collect();
-        let mut norm = RunningNorm::new(3);
+        let mut norm = RunningNorm::new(3, StdFloor::Epsilon);
         for chunk in data.chunks(3 * 17) {
             norm.update(chunk);
         }
@@ -99,8 +130,38 @@ mod tests {
 
     #[test]
     fn normalised_values_are_clipped() {
-        let mut norm = RunningNorm::new(1);
+        let mut norm = RunningNorm::new(1, StdFloor::Epsilon);
         norm.update(&[0.0, 2.0]);
         assert_eq!(norm.normalize(&[1.0, 1e6, -1e6]), vec![0.0, CLIP, -CLIP]);
+    }
+
+    /// The two floors against their formulas, on a feature that is zero in 97 of 100 rows
+    /// (like a foot's contact force) and a feature of unit variance.
+    #[test]
+    fn the_std_floor_decides_what_a_rare_feature_becomes() {
+        let rows: Vec<f64> =
+            (0..100).flat_map(|i| [if i < 3 { 0.05 } else { 0.0 }, (i as f64 * 0.37).sin() * 1.4]).collect();
+        for floor in [StdFloor::Epsilon, StdFloor::Baselines] {
+            let mut norm = RunningNorm::new(2, floor);
+            norm.update(&rows);
+            let (m, v) = (norm.mean[0], norm.var[0]);
+            assert!(v < 1e-2 && norm.var[1] > 1e-2);
+            let rare = norm.normalize(&[0.05, 0.0])[0];
+            let expected = match floor {
+                StdFloor::Epsilon => (0.05 - m) / (v + 1e-8).sqrt(),
+                StdFloor::Baselines => (0.05 - m) / 0.1,
+            };
+            assert_eq!(rare, expected.clamp(-CLIP, CLIP));
+            // Above the floor both divide by the plain std (to 1e-8 relative).
+            let wide = norm.normalize(&[0.0, 1.0])[1];
+            let plain = (1.0 - norm.mean[1]) / norm.var[1].sqrt();
+            assert!((wide - plain).abs() < 1e-7 * plain.abs(), "{floor:?}: {wide} vs {plain}");
+        }
+        // The rare feature's 0.05 lands on the clip under the epsilon floor, at 0.49 under baselines'.
+        let mut eps = RunningNorm::new(2, StdFloor::Epsilon);
+        let mut base = RunningNorm::new(2, StdFloor::Baselines);
+        eps.update(&rows);
+        base.update(&rows);
+        assert!(eps.normalize(&[0.05, 0.0])[0] > 2.5 && base.normalize(&[0.05, 0.0])[0] < 0.6);
     }
 }

@@ -10,7 +10,7 @@ use super::rollout::Rollout;
 use super::trpo::{TrpoConfig, TrpoStats, trpo_step};
 use super::value::{fit_value, predict};
 use crate::nn::inference::PolicyWeights;
-use crate::nn::{Adam, GaussianPolicy, Mlp, RunningNorm, matrix, vector};
+use crate::nn::{Adam, GaussianPolicy, Mlp, RunningNorm, StdFloor, matrix, vector};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AgentConfig {
@@ -24,6 +24,9 @@ pub struct AgentConfig {
     pub value_lr: f64,
     pub value_epochs: usize,
     pub value_minibatch: usize,
+    /// The observation normaliser's std floor (absent in configs written before it existed).
+    #[serde(default)]
+    pub norm_floor: StdFloor,
 }
 
 impl Default for AgentConfig {
@@ -38,7 +41,9 @@ impl Default for AgentConfig {
             trpo: TrpoConfig::default(),
             value_lr: 1e-3,
             value_epochs: 5,
-            value_minibatch: 1000,
+            // The authors' code; the presets agree.
+            value_minibatch: 64,
+            norm_floor: StdFloor::Baselines,
         }
     }
 }
@@ -64,7 +69,8 @@ impl Agent {
             GaussianPolicy::new(obs_dim, act_dim, &config.policy_hidden, config.state_dependent_std, dtype, rng)?;
         let value = Mlp::new(obs_dim, &config.value_hidden, 1, 1.0, dtype, rng)?;
         let value_adam = Adam::new(crate::nn::Params::new(value.named_vars()).len(), config.value_lr);
-        Ok(Self { config, policy, value, value_adam, obs_norm: RunningNorm::new(obs_dim), dtype })
+        let obs_norm = RunningNorm::new(obs_dim, config.norm_floor);
+        Ok(Self { config, policy, value, value_adam, obs_norm, dtype })
     }
 
     /// A snapshot of the policy for acting.
