@@ -13,6 +13,13 @@ fn main() {
         );
     }
     println!("cargo::rustc-link-arg=-Wl,-rpath,{}", lib_dir.display());
+    // `make test` names a Python with numpy and safetensors in ZOO_PYTHON; the tests that need
+    // it are ignored without it (and fail, never pass, when it is named but broken).
+    println!("cargo::rustc-check-cfg=cfg(zoo_python)");
+    println!("cargo::rerun-if-env-changed=ZOO_PYTHON");
+    if std::env::var_os("ZOO_PYTHON").is_some() {
+        println!("cargo::rustc-cfg=zoo_python");
+    }
     println!("cargo::rerun-if-changed=build.rs");
     println!("cargo::rerun-if-changed=vendor/mujoco/lib/libmujoco.so");
 }

@@ -385,7 +385,7 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(code) => code,
         Err(err) => {
-            eprintln!("error: {err:#}");
+            eprintln!("error: {}", zoo::error_text(&err));
             ExitCode::FAILURE
         }
     }

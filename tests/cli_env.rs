@@ -89,6 +89,7 @@ fn bad_trace_files_get_clear_errors() {
     let (code, _, stderr) = zoo(&["env", "replay", "--trace", "/nonexistent/trace.json"]);
     assert_eq!(code, 1);
     assert!(stderr.contains("cannot read trace /nonexistent/trace.json"), "{stderr}");
+    assert_eq!(stderr.matches("os error 2").count(), 1, "each cause is named once: {stderr}");
 }
 
 #[test]

@@ -96,6 +96,8 @@ fn train_rejects_bad_arguments() {
     let (code, _, stderr) = zoo(&["train", "--demos", "/nonexistent/demos.safetensors", "--out", unused]);
     assert_eq!(code, 1);
     assert!(stderr.contains("loading demonstrations"), "{stderr}");
+    // Each cause is named once (the checkpoint error already includes its I/O error).
+    assert_eq!(stderr.matches("os error 2").count(), 1, "{stderr}");
     // Walker2d with Hopper's demonstrations.
     let hopper_demos = Path::new(env!("CARGO_MANIFEST_DIR")).join("checkpoints/experts/hopper-demos.safetensors");
     let out = scratch("wrong-demos");

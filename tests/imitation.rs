@@ -1,20 +1,17 @@
-//! SVGD, the discriminator particles and the trainer against independent references.
+//! SVGD and the trainer against independent references (the particles' own checks are in
+//! tests/discriminator.rs).
 
 mod common;
 
 use std::path::{Path, PathBuf};
 
-use candle_core::DType;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use zoo::envs::task_by_name;
-use zoo::imitation::discriminator::{DiscConfig, Discriminator, Likelihood, Pairs};
 use zoo::imitation::svgd::svgd_direction;
 use zoo::imitation::trainer::{Algo, TrainOptions, train};
 use zoo::imitation::{Demonstrations, Svgd};
-use zoo::nn::Adam;
-use zoo::nn::inference::MlpWeights;
 
 /// Runs SVGD with plain steps on a Gaussian target and returns the particles.
 fn svgd_on_gaussian(mean: &[f64], precision: &[Vec<f64>], k: usize, steps: usize, eps: f64) -> Vec<Vec<f64>> {
@@ -64,164 +61,30 @@ fn svgd_recovers_a_2d_gaussian() {
     assert!((s0 - 1.0).abs() < 0.15 && (s1 - 0.5).abs() < 0.075, "std ({s0}, {s1})");
 }
 
-/// With K = 1 an SVGD step is exactly an Adam step of gradient ascent.
+/// With K = 1 an SVGD step is an Adam step of gradient ascent, checked against Adam written
+/// from Kingma & Ba's closed form: after t steps m̂ = Σ_i (1−β1) β1^(t−i) g_i / (1 − β1^t), v̂
+/// likewise with β2 and g², and each step adds lr · m̂ / (√v̂ + ε).
 #[test]
 fn one_particle_svgd_step_is_adam_ascent() {
-    let grad = vec![0.5, -2.0, 1e-3];
-    let mut svgd = Svgd::new(1, 3, 0.01);
-    let mut adam = Adam::new(3, 0.01);
-    let mut a = vec![vec![1.0, 2.0, 3.0]];
-    let mut b = vec![1.0, 2.0, 3.0];
-    for _ in 0..5 {
-        svgd.svgd_step(&mut a, std::slice::from_ref(&grad));
-        adam.descend(&mut b, &grad.iter().map(|g| -g).collect::<Vec<_>>());
-    }
-    assert_eq!(a[0], b);
-}
-
-fn disc(k: usize, likelihood: Likelihood, entropy_bonus: f64) -> Discriminator {
-    let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let config = DiscConfig { particles: k, hidden: vec![16, 16], likelihood, entropy_bonus, ..DiscConfig::default() };
-    Discriminator::new(3, 2, config, DType::F64, &mut rng).unwrap()
-}
-
-fn blob(n: usize, centre: f64, rng: &mut impl Rng) -> (Vec<f64>, Vec<f64>) {
-    let obs = (0..n * 3).map(|_| centre + 0.3 * rng.sample::<f64, _>(StandardNormal)).collect();
-    let act = (0..n * 2).map(|_| centre + 0.3 * rng.sample::<f64, _>(StandardNormal)).collect();
-    (obs, act)
-}
-
-#[test]
-fn discriminator_loss_falls_on_separable_data() {
-    let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let mut d = disc(3, Likelihood::Surrogate, 1e-3);
-    let (ao, aa) = blob(200, -1.0, &mut rng);
-    let (eo, ea) = blob(200, 1.0, &mut rng);
-    d.update_norm(&ao, &aa);
-    d.update_norm(&eo, &ea);
-    let seg: Vec<Vec<usize>> = vec![(0..200).collect()];
-    let agent = Pairs::new(&ao, &aa, &seg);
-    let expert = Pairs::new(&eo, &ea, &seg);
-    let first = d.svgd_step(&agent, &expert).unwrap();
-    let mut last = first;
-    for _ in 0..30 {
-        last = d.svgd_step(&agent, &expert).unwrap();
-    }
-    println!(
-        "loss {:.4} -> {:.4}, accuracy {:.3}/{:.3}",
-        first.loss, last.loss, last.expert_accuracy, last.agent_accuracy
-    );
-    assert!(last.loss < 0.2 * first.loss, "{} -> {}", first.loss, last.loss);
-    assert!(last.expert_accuracy > 0.9 && last.agent_accuracy > 0.9);
-    // The learned cost is low on expert-like pairs and high on agent-like pairs.
-    let ce = d.predictive_cost(&eo, &ea).unwrap().cost.iter().sum::<f64>() / 200.0;
-    let ca = d.predictive_cost(&ao, &aa).unwrap().cost.iter().sum::<f64>() / 200.0;
-    assert!(ce < ca - 1.0, "expert cost {ce}, agent cost {ca}");
-}
-
-/// Each particle's logit recomputed from its saved tensors by a plain forward pass.
-fn particle_logits(d: &Discriminator, obs: &[f64], act: &[f64]) -> Vec<Vec<f64>> {
-    let tensors = d.nets.named_particle_tensors().unwrap();
-    let mut rows = Vec::new();
-    for (o, a) in obs.chunks(3).zip(act.chunks(2)) {
-        rows.extend_from_slice(o);
-        rows.extend_from_slice(a);
-    }
-    d.norm.normalize_in_place(&mut rows);
-    (0..d.k())
-        .map(|k| {
-            let layers: Vec<(Vec<f64>, Vec<f64>)> = (0..3)
-                .map(|i| {
-                    let find = |s: &str| tensors.iter().find(|t| t.0 == format!("{k}.l{i}.{s}")).unwrap().2.clone();
-                    (find("weight"), find("bias"))
-                })
-                .collect();
-            MlpWeights { layers, sizes: vec![5, 16, 16, 1] }.forward(&rows)
-        })
-        .collect()
-}
-
-fn softplus(x: f64) -> f64 {
-    x.max(0.0) + (-x.abs()).exp().ln_1p()
-}
-
-#[test]
-fn predictive_cost_is_the_mean_of_the_particles_costs() {
-    let mut rng = ChaCha8Rng::seed_from_u64(2);
-    let mut d = disc(4, Likelihood::Surrogate, 0.0);
-    let (o, a) = blob(30, 0.2, &mut rng);
-    d.update_norm(&o, &a);
-    let cost = d.predictive_cost(&o, &a).unwrap();
-    let logits = particle_logits(&d, &o, &a);
-    for i in 0..30 {
-        let per: Vec<f64> = logits.iter().map(|l| -softplus(l[i])).collect();
-        let mean = per.iter().sum::<f64>() / 4.0;
-        let std = (per.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / 4.0).sqrt();
-        assert!((cost.cost[i] - mean).abs() < 1e-12);
-        assert!((cost.std[i] - std).abs() < 1e-12);
-        assert!((cost.reward()[i] + mean).abs() < 1e-12);
-        for (k, p) in per.iter().enumerate() {
-            assert!((cost.particles[i * 4 + k] - p).abs() < 1e-12);
+    let (lr, b1, b2, eps) = (0.01, 0.9_f64, 0.999_f64, 1e-8);
+    let grads = [vec![0.5, -2.0, 1e-3], vec![-0.25, -1.0, 4.0], vec![1.5, 0.0, -3.0], vec![0.1, 2.0, 1e-6]];
+    let mut svgd = Svgd::new(1, 3, lr);
+    let mut ours = vec![vec![1.0, 2.0, 3.0]];
+    let mut reference = vec![1.0, 2.0, 3.0];
+    for t in 1..=grads.len() {
+        svgd.svgd_step(&mut ours, std::slice::from_ref(&grads[t - 1]));
+        for (j, x) in reference.iter_mut().enumerate() {
+            let m: f64 = (1..=t).map(|i| (1.0 - b1) * b1.powi((t - i) as i32) * grads[i - 1][j]).sum();
+            let v: f64 = (1..=t).map(|i| (1.0 - b2) * b2.powi((t - i) as i32) * grads[i - 1][j].powi(2)).sum();
+            let (m_hat, v_hat) = (m / (1.0 - b1.powi(t as i32)), v / (1.0 - b2.powi(t as i32)));
+            *x += lr * m_hat / (v_hat.sqrt() + eps);
+        }
+        for (a, b) in ours[0].iter().zip(&reference) {
+            assert!((a - b).abs() < 1e-13, "step {t}: {a} vs {b}");
         }
     }
-    // One particle has no spread.
-    let single = disc(1, Likelihood::Surrogate, 0.0);
-    assert!(single.predictive_cost(&o, &a).unwrap().std.iter().all(|&s| s == 0.0));
-}
-
-/// Eq. 19 on a small example: log Σ_n exp(F_A^(n)) + log Σ_n exp(F_E^(n)), with F the summed
-/// log-likelihood of a trajectory, computed directly from the particles' logits.
-#[test]
-fn eq19_objective_matches_a_direct_computation() {
-    let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let mut d = disc(2, Likelihood::LogSumExp, 0.0);
-    let (ao, aa) = blob(7, -0.5, &mut rng);
-    let (eo, ea) = blob(6, 0.5, &mut rng);
-    d.update_norm(&ao, &aa);
-    d.update_norm(&eo, &ea);
-    let agent_segments = vec![vec![0, 1, 2], vec![3, 4], vec![5, 6]];
-    let expert_segments = vec![vec![0, 1, 2, 3], vec![4, 5]];
-    let agent = Pairs::new(&ao, &aa, &agent_segments);
-    let expert = Pairs::new(&eo, &ea, &expert_segments);
-    let (objective, _) = d.objective(&agent, &expert).unwrap();
-    let ours = zoo::nn::to_f64(&objective).unwrap();
-    let la = particle_logits(&d, &ao, &aa);
-    let le = particle_logits(&d, &eo, &ea);
-    let lse = |v: Vec<f64>| v.iter().map(|x| x.exp()).sum::<f64>().ln();
-    for k in 0..2 {
-        let fa: Vec<f64> = agent_segments.iter().map(|s| s.iter().map(|&i| -softplus(la[k][i])).sum()).collect();
-        let fe: Vec<f64> = expert_segments.iter().map(|s| s.iter().map(|&i| -softplus(-le[k][i])).sum()).collect();
-        let direct = lse(fa) + lse(fe);
-        assert!((ours[k] - direct).abs() < 1e-10, "particle {k}: {} vs {direct}", ours[k]);
-    }
-    // The surrogate is the plain sum.
-    let mut s = disc(2, Likelihood::Surrogate, 0.0);
-    s.norm = d.norm.clone();
-    s.nets.set_particles(&d.nets.particles().unwrap()).unwrap();
-    let (surrogate, _) = s.objective(&agent, &expert).unwrap();
-    let direct: f64 =
-        la[0].iter().map(|&l| -softplus(l)).sum::<f64>() + le[0].iter().map(|&l| -softplus(-l)).sum::<f64>();
-    assert!((zoo::nn::to_f64(&surrogate).unwrap()[0] - direct).abs() < 1e-10);
-}
-
-/// A Gaussian prior adds −φ/σ² to each particle's gradient.
-#[test]
-fn gaussian_prior_adds_its_gradient() {
-    let mut rng = ChaCha8Rng::seed_from_u64(4);
-    let plain = disc(2, Likelihood::Surrogate, 0.0);
-    let mut with_prior = disc(2, Likelihood::Surrogate, 0.0);
-    with_prior.config.prior_std = Some(2.0);
-    let (o, a) = blob(10, 0.0, &mut rng);
-    let seg = vec![(0..10).collect::<Vec<_>>()];
-    let pairs = Pairs::new(&o, &a, &seg);
-    let (g0, _) = plain.grad_log_posterior(&pairs, &pairs).unwrap();
-    let (g1, _) = with_prior.grad_log_posterior(&pairs, &pairs).unwrap();
-    let phi = plain.nets.particles().unwrap();
-    for k in 0..2 {
-        for i in 0..phi[k].len() {
-            assert!((g1[k][i] - (g0[k][i] - phi[k][i] / 4.0)).abs() < 1e-12);
-        }
-    }
+    // The first step moves each coordinate by lr along its gradient's sign.
+    assert!((ours[0][0] - reference[0]).abs() < 1e-13 && reference[0] != 1.0);
 }
 
 fn demos() -> Demonstrations {
@@ -340,27 +203,57 @@ fn demonstrations_of_another_task_are_refused() {
     assert!(err.to_string().contains("demonstrations are of Hopper-v5"), "{err}");
 }
 
-/// A short seeded GAIL run (K = 1) on Hopper raises the true return.
+/// A short seeded GAIL run (K = 1) on Hopper moves forward faster than the same generator
+/// trained for as long on a survival-only reward (1 per step). Hopper's reward is 1 per step
+/// alive plus forward speed, less a small control cost, so its return per step is about
+/// 1 + mean forward speed. Surviving longer raises the return (after 25 iterations the survival
+/// run's is the larger, 407 against GAIL's 194, measured), but not the return per step: only a
+/// cost that points at the expert's forward hopping raises that.
 #[test]
-fn short_gail_run_on_hopper_raises_the_true_return() {
+fn short_gail_run_on_hopper_hops_forward_faster_than_a_survival_only_reward() {
+    const ITERS: usize = 25;
     let task = task_by_name("hopper").unwrap();
     let demos = demos();
     let preset = zoo::preset::preset("Hopper-v5");
     let mut config = preset.imitation_config(Algo::Gail);
-    config.iterations = 25;
-    let mut trainer = zoo::imitation::trainer::Trainer::new(task, &demos, config, 0, 2).unwrap();
-    let score = |t: &zoo::imitation::trainer::Trainer| {
-        let actor =
-            zoo::eval::PolicyActor { policy: t.agent.policy_weights().unwrap(), norm: t.agent.obs_norm.clone() };
-        zoo::eval::evaluate(task, &actor, 10, 77, true, 2).unwrap().mean
+    config.iterations = ITERS;
+    let score = |agent: &zoo::rl::Agent| {
+        let actor = zoo::eval::PolicyActor { policy: agent.policy_weights().unwrap(), norm: agent.obs_norm.clone() };
+        let r = zoo::eval::evaluate(task, &actor, 10, 77, true, 2).unwrap();
+        (r.mean, r.mean_length)
     };
-    let before = score(&trainer);
-    for _ in 0..25 {
-        trainer.iterate().unwrap();
+    let mut gail = zoo::imitation::trainer::Trainer::new(task, &demos, config.clone(), 0, 2).unwrap();
+    let before = score(&gail.agent);
+    for _ in 0..ITERS {
+        gail.iterate().unwrap();
     }
-    let after = score(&trainer);
-    println!("true return over 10 stochastic episodes: {before:.1} -> {after:.1}");
-    assert!(after > 2.0 * before && after > before + 50.0, "{before} -> {after}");
+    let after = score(&gail.agent);
+
+    // The survival baseline: the same agent, sampler and seed, rewarded 1 per step.
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let mut agent = zoo::rl::Agent::new(11, 3, config.agent.clone(), candle_core::DType::F32, &mut rng).unwrap();
+    let mut sampler = zoo::rl::Sampler::new(task, config.n_envs, 2, 0).unwrap();
+    for _ in 0..ITERS {
+        let rollout = sampler.collect(&agent.policy_weights().unwrap(), &agent.obs_norm, config.batch).unwrap();
+        agent.update(&rollout, &vec![1.0; rollout.len()], &mut rng).unwrap();
+    }
+    let survival = score(&agent);
+    let per_step = |(ret, len): (f64, f64)| ret / len;
+    println!(
+        "over 10 stochastic episodes, true return (mean length) and return per step: start {:.1} ({:.0}) {:.2}; \
+         GAIL {:.1} ({:.0}) {:.2}; survival-only {:.1} ({:.0}) {:.2}",
+        before.0,
+        before.1,
+        per_step(before),
+        after.0,
+        after.1,
+        per_step(after),
+        survival.0,
+        survival.1,
+        per_step(survival)
+    );
+    assert!(after.0 > before.0 + 50.0 && after.1 > 3.0 * before.1, "GAIL {before:?} -> {after:?}");
+    assert!(per_step(after) > per_step(survival) + 0.4, "GAIL {after:?} against survival-only {survival:?}");
 }
 
 /// baselines-style `.npz` expert data imports with its padding skipped, stored or compressed.

@@ -1,8 +1,11 @@
-//! The README's recipe: a checkpoint loaded with `safetensors.numpy.load_file` gives the same
-//! actions with numpy alone as the library (tests/fixtures/act_numpy.py).
+//! Python against zoo: the README's numpy recipe gives the same actions as the library
+//! (tests/fixtures/act_numpy.py), and Python's `urllib` gets a readable 413 for an oversized body.
 //!
-//! `make test` provides a Python with numpy and safetensors in ZOO_PYTHON; without it the test
-//! uses `python3` if that has both, and otherwise says it skipped.
+//! These need a Python with numpy and safetensors, named by ZOO_PYTHON when the tests are
+//! built; `make test` provides one. Built without it, they are ignored (never counted as
+//! passed); built with it, a Python that is missing or lacks the packages fails them.
+
+mod common;
 
 use std::io::Write;
 use std::path::Path;
@@ -10,24 +13,26 @@ use std::process::{Command, Stdio};
 
 use zoo::eval::{Actor, load_policy};
 
-fn python() -> Option<String> {
-    if let Ok(p) = std::env::var("ZOO_PYTHON") {
-        return Some(p);
-    }
-    let ok = Command::new("python3").args(["-c", "import numpy, safetensors"]).status().is_ok_and(|s| s.success());
-    ok.then(|| "python3".to_string())
+/// The Python that `make test` named; a test that needs it fails if it cannot run it.
+fn python() -> String {
+    let python = std::env::var("ZOO_PYTHON").expect("ZOO_PYTHON names the Python these tests run (make test sets it)");
+    let ok = Command::new(&python).args(["-c", "import numpy, safetensors"]).status();
+    assert!(
+        ok.as_ref().is_ok_and(|s| s.success()),
+        "ZOO_PYTHON={python} cannot import numpy and safetensors ({ok:?}); run `make test`, which builds .venv-interop"
+    );
+    python
 }
 
 #[test]
+#[cfg_attr(not(zoo_python), ignore = "needs ZOO_PYTHON, a Python with numpy and safetensors (make test sets it)")]
 fn numpy_recipe_reproduces_the_policy() {
-    let Some(python) = python() else {
-        println!("skipped: no Python with numpy and safetensors (make test provides one)");
-        return;
-    };
+    let python = python();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let script = root.join("tests/fixtures/act_numpy.py");
     let obs: Vec<Vec<f64>> = (0..6).map(|r| (0..11).map(|j| ((r * 11 + j) as f64 * 0.7).sin()).collect()).collect();
-    // The expert (constant log-std) and a BGAIL checkpoint (state-dependent log-std).
+    // The expert (constant log-std, epsilon floor) and a BGAIL checkpoint (state-dependent
+    // log-std, baselines' floor).
     let dir = std::env::temp_dir().join(format!("zoo-interop-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let demos =
@@ -35,6 +40,8 @@ fn numpy_recipe_reproduces_the_policy() {
     let mut config = zoo::preset::preset("Hopper-v5").imitation_config(zoo::imitation::trainer::Algo::Bgail);
     config.batch = 100;
     config.n_envs = 2;
+    // The baselines floor, so that the recipe's reading of norm_floor is checked too.
+    config.agent.norm_floor = zoo::nn::StdFloor::Baselines;
     let mut t = zoo::imitation::trainer::Trainer::new(zoo::envs::task_by_name("hopper").unwrap(), &demos, config, 1, 1)
         .unwrap();
     t.iterate().unwrap();
@@ -54,11 +61,53 @@ fn numpy_recipe_reproduces_the_policy() {
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         let numpy: Vec<Vec<f64>> = serde_json::from_slice(&out.stdout).unwrap();
         let (_, actor, _) = load_policy(&checkpoint).unwrap();
+        assert_eq!(numpy.len(), obs.len(), "{}: numpy gave {} rows", checkpoint.display(), numpy.len());
         for (row, got) in obs.iter().zip(&numpy) {
             let expected = actor.act(row, None).unwrap();
+            assert_eq!(
+                got.len(),
+                expected.len(),
+                "{}: numpy's action has {} elements",
+                checkpoint.display(),
+                got.len()
+            );
             for (a, b) in got.iter().zip(&expected) {
                 assert!((a - b).abs() < 1e-9, "{}: numpy {a} vs zoo {b}", checkpoint.display());
             }
         }
     }
+}
+
+/// What Python's `urllib` sees when it POSTs a 60 MB body to /act: urllib sends the whole body
+/// before it reads the reply.
+const URLLIB_POST: &str = r#"
+import json, sys, urllib.error, urllib.request
+url = sys.argv[1]
+request = urllib.request.Request(url + "/act", data=b" " * (60 << 20), headers={"Content-Type": "application/json"})
+try:
+    urllib.request.urlopen(request, timeout=60)
+    print(json.dumps({"status": 200}))
+except urllib.error.HTTPError as e:
+    print(json.dumps({"status": e.code, "body": json.loads(e.read())}))
+with urllib.request.urlopen(url + "/healthz", timeout=10) as r:
+    print(json.dumps({"healthz": r.status}))
+"#;
+
+#[test]
+#[cfg_attr(not(zoo_python), ignore = "needs ZOO_PYTHON, a Python with numpy and safetensors (make test sets it)")]
+fn python_urllib_gets_a_413_json_error_for_a_60_mb_body() {
+    let python = python();
+    let dir = common::fresh_dir("interop", "oversized");
+    std::fs::create_dir_all(&dir).unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    std::fs::copy(root.join("checkpoints/experts/hopper.safetensors"), dir.join("hopper-expert.safetensors")).unwrap();
+    let url = common::start_server(&dir, 4 << 20);
+    let out = Command::new(&python).args(["-c", URLLIB_POST, &url]).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "urllib failed: {}{}", stdout, String::from_utf8_lossy(&out.stderr));
+    let lines: Vec<serde_json::Value> = stdout.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 2, "{stdout}");
+    assert_eq!(lines[0]["status"], 413, "{stdout}");
+    assert!(lines[0]["body"]["error"].as_str().unwrap().contains("too large"), "{stdout}");
+    assert_eq!(lines[1]["healthz"], 200, "the server stays up: {stdout}");
 }

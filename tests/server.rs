@@ -1,16 +1,18 @@
 //! The real server on an ephemeral port, talked to over HTTP.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
 
+use common::start_server as start;
 use serde_json::{Value, json};
 use zoo::envs::task_by_name;
 use zoo::eval::{Actor, evaluate, load_policy};
 use zoo::imitation::Demonstrations;
 use zoo::imitation::trainer::{Algo, Trainer};
 use zoo::server::client::{HttpActor, HttpClient};
-use zoo::server::{Registry, ServerConfig, serve};
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -41,23 +43,6 @@ fn model_dir(name: &str) -> PathBuf {
         t.checkpoint().unwrap().save(&run.join("last.safetensors")).unwrap();
     }
     dir
-}
-
-/// Starts `zoo serve` on 127.0.0.1:0 in the background; returns its URL.
-fn start(dir: &Path, body_limit: usize) -> String {
-    let registry = Arc::new(Registry::open(dir).unwrap());
-    let std_listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-    let addr = std_listener.local_addr().unwrap();
-    std_listener.set_nonblocking(true).unwrap();
-    std::thread::spawn(move || {
-        let rt = tokio::runtime::Runtime::new().unwrap();
-        rt.block_on(async move {
-            let listener = tokio::net::TcpListener::from_std(std_listener).unwrap();
-            let config = ServerConfig { addr, body_limit, rescan: Duration::from_millis(100) };
-            serve(registry, config, listener).await.unwrap();
-        });
-    });
-    format!("http://{addr}")
 }
 
 fn obs_batch(rows: usize) -> Vec<Vec<f64>> {
@@ -226,6 +211,43 @@ fn bad_requests_get_4xx_json_errors_and_the_server_keeps_serving() {
     }
     let (status, _) = c.get_json("/healthz").unwrap();
     assert_eq!(status, 200, "the server keeps serving after bad requests");
+}
+
+/// A client that writes a whole 60 MB body before it reads (as Python's urllib and requests do)
+/// gets the 413 JSON error, not a reset connection, and the server keeps serving.
+#[test]
+fn an_oversized_body_sent_whole_gets_a_readable_413() {
+    use std::io::{Read, Write};
+    let dir = model_dir("oversized");
+    let url = start(&dir, 1 << 20);
+    let addr = url.trim_start_matches("http://").to_string();
+    let body = vec![b' '; 60 << 20];
+    for _ in 0..2 {
+        let mut stream = std::net::TcpStream::connect(&addr).unwrap();
+        stream.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
+        let head = format!(
+            "POST /act HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n",
+            body.len()
+        );
+        stream.write_all(head.as_bytes()).unwrap();
+        stream.write_all(&body).expect("the server reads the whole body before it answers");
+        let mut reply = String::new();
+        stream.read_to_string(&mut reply).unwrap();
+        assert!(reply.starts_with("HTTP/1.1 413"), "{}", &reply[..reply.len().min(200)]);
+        let json: Value = serde_json::from_str(reply.split("\r\n\r\n").nth(1).unwrap()).unwrap();
+        assert!(json["error"].as_str().unwrap().contains("too large"), "{json}");
+    }
+    // A client that asks to continue first is refused without sending its body.
+    let mut stream = std::net::TcpStream::connect(&addr).unwrap();
+    stream.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
+    let head =
+        format!("POST /act HTTP/1.1\r\nHost: {addr}\r\nContent-Length: {}\r\nExpect: 100-continue\r\n\r\n", body.len());
+    stream.write_all(head.as_bytes()).unwrap();
+    let mut reply = String::new();
+    stream.read_to_string(&mut reply).unwrap();
+    assert!(reply.starts_with("HTTP/1.1 413"), "{reply}");
+    let (status, _) = HttpClient::new(&url).unwrap().get_json("/healthz").unwrap();
+    assert_eq!(status, 200);
 }
 
 #[test]

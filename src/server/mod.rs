@@ -78,7 +78,63 @@ pub fn router(registry: Arc<Registry>, body_limit: usize) -> Router {
             )
         })
         .layer(DefaultBodyLimit::max(body_limit))
+        .layer(axum::middleware::from_fn_with_state(body_limit, refuse_oversized))
         .with_state(registry)
+}
+
+/// How much of an oversized body is read and thrown away before its 413, and for how long.
+const DRAIN_BYTES: usize = 256 << 20;
+const DRAIN_TIME: Duration = Duration::from_secs(10);
+
+/// Bodies over the limit get a 413 JSON error that the client can read. Clients such as
+/// Python's `urllib` and `requests` send the whole body before they read the reply; a server
+/// that answers and closes with the body unread makes the kernel reset the connection, and such
+/// a client sees a broken pipe instead of the 413. So the rest of the body is read and
+/// discarded first (as nginx's lingering close does), within [`DRAIN_BYTES`] and [`DRAIN_TIME`].
+/// A client that asked `Expect: 100-continue` is answered at once: it sends no body.
+async fn refuse_oversized(
+    State(limit): State<usize>,
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Response {
+    use axum::http::header::{CONNECTION, CONTENT_LENGTH, EXPECT, HeaderValue};
+    use http_body_util::BodyExt;
+    let too_large = || {
+        let mut response = ApiError(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            format!("request body too large: the limit is {limit} bytes (see zoo serve --body-limit)"),
+        )
+        .into_response();
+        response.headers_mut().insert(CONNECTION, HeaderValue::from_static("close"));
+        response
+    };
+    let headers = req.headers();
+    let header = |name| headers.get(name).and_then(|v: &HeaderValue| v.to_str().ok());
+    let declared = header(CONTENT_LENGTH).and_then(|v| v.trim().parse::<u64>().ok());
+    let expects_continue = header(EXPECT).is_some_and(|v| v.eq_ignore_ascii_case("100-continue"));
+    if declared.is_some_and(|n| n > limit as u64) && expects_continue {
+        return too_large();
+    }
+    let (parts, mut body) = req.into_parts();
+    let mut kept = Vec::new();
+    let mut seen = 0usize;
+    let drain = async {
+        while let Some(frame) = body.frame().await {
+            let Ok(frame) = frame else { break };
+            if let Ok(data) = frame.into_data() {
+                seen += data.len();
+                if seen <= limit {
+                    kept.extend_from_slice(&data);
+                } else if seen > DRAIN_BYTES {
+                    break;
+                }
+            }
+        }
+    };
+    if tokio::time::timeout(DRAIN_TIME, drain).await.is_err() || seen > limit {
+        return too_large();
+    }
+    next.run(axum::extract::Request::from_parts(parts, axum::body::Body::from(kept))).await
 }
 
 /// Serves until the process ends, rescanning the folder for new and changed checkpoints.

@@ -153,7 +153,7 @@ impl Registry {
                     }
                     Ok(None) => {}
                     Err(e) => {
-                        messages.push(format!("cannot load {}: {e:#}", path.display()));
+                        messages.push(format!("cannot load {}: {}", path.display(), crate::error_text(&e)));
                         if let Some(m) = old {
                             next.insert(name, m.clone());
                         }

@@ -1,8 +1,9 @@
 //! Helpers shared by the integration tests. Each test binary uses only some of them.
 #![allow(dead_code)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::sync::Arc;
 
 /// Runs the built `zoo` binary from the repository root: (exit code, stdout, stderr).
 pub fn zoo(args: &[&str]) -> (i32, String, String) {
@@ -23,4 +24,21 @@ pub fn fresh_dir(prefix: &str, name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("zoo-{prefix}-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     dir
+}
+
+/// Starts `zoo serve` on 127.0.0.1:0 in the background; returns its URL.
+pub fn start_server(dir: &Path, body_limit: usize) -> String {
+    let registry = Arc::new(zoo::server::Registry::open(dir).unwrap());
+    let std_listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = std_listener.local_addr().unwrap();
+    std_listener.set_nonblocking(true).unwrap();
+    std::thread::spawn(move || {
+        let rt = tokio::runtime::Runtime::new().unwrap();
+        rt.block_on(async move {
+            let listener = tokio::net::TcpListener::from_std(std_listener).unwrap();
+            let config = zoo::server::ServerConfig { addr, body_limit, rescan: std::time::Duration::from_millis(100) };
+            zoo::server::serve(registry, config, listener).await.unwrap();
+        });
+    });
+    format!("http://{addr}")
 }
