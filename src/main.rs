@@ -241,7 +241,8 @@ enum BenchCommand {
     Trpo(BenchTrpoArgs),
     /// One whole GAIL/BGAIL iteration against the bare physics time of its steps.
     Iteration(BenchIterationArgs),
-    /// One SVGD step of K batched particles against K separate gradient computations.
+    /// One SVGD step of K batched particles (fused op) against candle's own ops and K separate
+    /// gradient computations.
     Svgd(BenchSvgdArgs),
     /// /act requests per second and latency on loopback, batch 1 and 64, concurrent clients.
     Serve(BenchServeArgs),
@@ -282,6 +283,9 @@ struct BenchIterationArgs {
     env: String,
     #[arg(long, value_enum, default_value_t = Algo::Bgail)]
     algo: Algo,
+    /// Agent pairs per iteration (default: the algorithm's preset).
+    #[arg(long)]
+    batch: Option<usize>,
     #[arg(long, default_value_t = 2)]
     workers: usize,
     #[arg(long, default_value_t = 5)]
@@ -665,6 +669,11 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 b.steps_per_s
             );
             println!(
+                "  candle's own ops    {:>8.1} ms  ({:.2}x the fused step)",
+                1e3 * b.unfused_step_s,
+                b.ratio_unfused_to_fused
+            );
+            println!(
                 "  K separate grads    {:>8.1} ms  ({:.2}x the batched step)",
                 1e3 * b.separate_grads_s,
                 b.ratio_separate_to_batched
@@ -675,18 +684,33 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Bench(BenchCommand::Iteration(args)) => {
             let task = envs::task_by_name(&args.env)?;
             let demos = Demonstrations::load(&args.demos.unwrap_or_else(|| shipped_demos(task.spec().name)))?;
-            let b = zoo::bench::iteration::bench_iteration(task, &demos, args.algo, args.workers, args.repeats.max(1))?;
-            println!("{} {} (K = {}), median of {} iterations:", b.env, b.algo, b.particles, args.repeats.max(1));
+            let repeats = args.repeats.max(1);
+            let b = zoo::bench::iteration::bench_iteration(task, &demos, args.algo, args.batch, args.workers, repeats)?;
             println!(
-                "  whole iteration   {:>8.1} ms  ({:.2}x the bare physics time {:.1} ms)",
+                "{} {} (K = {}), {} pairs per iteration, {} env workers, median of {repeats} iterations:",
+                b.env, b.algo, b.particles, b.batch, b.workers
+            );
+            println!(
+                "  whole iteration   {:>8.1} ms  ({:.2}x the bare physics time {:.1} ms on one core; {:.2}x it over {} workers)",
                 1e3 * b.iteration_s,
                 b.ratio_to_physics,
-                1e3 * b.physics_s
+                1e3 * b.physics_s,
+                b.ratio_to_parallel_physics,
+                b.workers
             );
-            println!("  rollout           {:>8.1} ms", 1e3 * b.rollout_s);
+            println!(
+                "  serially          {:>8.1} ms  (no rollout collected beside the SVGD steps)",
+                1e3 * b.serial_iteration_s
+            );
+            println!(
+                "  CPU time          {:>8.3} s per 1000 env steps ({:.2}x single-core physics)",
+                b.cpu_s_per_1000_steps, b.cpu_ratio_to_physics
+            );
+            println!("  rollout           {:>8.1} ms  (where not collected ahead)", 1e3 * b.rollout_s);
             println!("  predictive cost   {:>8.1} ms", 1e3 * b.cost_s);
-            println!("  policy step       {:>8.1} ms  (with the SVGD steps on a second thread)", 1e3 * b.policy_s);
-            println!("  SVGD steps        {:>8.1} ms  (on their own)", 1e3 * b.discriminator_s);
+            println!("  policy step       {:>8.1} ms  (the SVGD steps run beside it ...", 1e3 * b.policy_s);
+            println!("  next rollout      {:>8.1} ms  ... and beside this)", 1e3 * b.lookahead_s);
+            println!("  SVGD steps        {:>8.1} ms  (on their own thread)", 1e3 * b.discriminator_s);
             print_json(args.json, &b)?;
             Ok(ExitCode::SUCCESS)
         }

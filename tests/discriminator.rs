@@ -288,3 +288,49 @@ fn grad_log_posterior_matches_finite_differences() {
         println!("{likelihood:?} class_means={class_means}: worst relative error {worst:.2e}");
     }
 }
+
+/// The fused forward and backward of the stacked particles against candle's own ops in F32
+/// and against F64, at the real size (K = 5, 2×100 tanh on Hopper's 14 inputs): outputs and
+/// gradients agree within f32 tolerance. (The F64 gradients meet finite differences in
+/// `grad_log_posterior_matches_finite_differences`.)
+#[test]
+fn fused_particles_match_candle_ops_and_f64_within_f32_tolerance() {
+    use zoo::nn::StackedMlp;
+    let mut rng = ChaCha8Rng::seed_from_u64(10);
+    let (b, d) = (300, 14);
+    let x: Vec<f64> = (0..b * d).map(|_| rng.sample::<f64, _>(StandardNormal)).collect();
+    let c: Vec<f64> = (0..5 * b).map(|_| rng.sample::<f64, _>(StandardNormal)).collect();
+    let run = |dtype: DType, fused: bool, particles: Option<&[Vec<f64>]>| {
+        let mut r = ChaCha8Rng::seed_from_u64(11);
+        let mut mlp = StackedMlp::new(5, d, &[100, 100], 1, 2f64.sqrt(), dtype, &mut r).unwrap();
+        if let Some(p) = particles {
+            mlp.set_particles(p).unwrap();
+        }
+        mlp.fused = fused;
+        let xt = zoo::nn::matrix(&x, b, d, dtype).unwrap();
+        let out = mlp.forward_shared(&xt).unwrap();
+        assert_eq!(out.dims(), &[5, b, 1]);
+        let weights =
+            candle_core::Tensor::from_vec(c.clone(), (5, b, 1), &zoo::nn::DEVICE).unwrap().to_dtype(dtype).unwrap();
+        let grads = (out.clone() * weights).unwrap().sum_all().unwrap().backward().unwrap();
+        (zoo::nn::to_f64(&out).unwrap(), mlp.particle_grads(&grads).unwrap().concat(), mlp.particles().unwrap())
+    };
+    let (out32, g32, particles) = run(DType::F32, true, None);
+    let (out_ref, g_ref, _) = run(DType::F32, false, Some(&particles));
+    let (out64, g64, _) = run(DType::F64, true, Some(&particles));
+    let rel = |a: &[f64], b: &[f64]| {
+        let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs())) / scale
+    };
+    let report = [
+        ("outputs vs candle ops", rel(&out32, &out_ref)),
+        ("outputs vs f64", rel(&out32, &out64)),
+        ("gradients vs candle ops", rel(&g32, &g_ref)),
+        ("gradients vs f64", rel(&g32, &g64)),
+    ];
+    for (what, err) in report {
+        println!("{what}: max error {err:.2e} of the largest magnitude");
+        assert!(err < 1e-5, "{what}: {err}");
+    }
+    assert!(g32.iter().any(|&g| g != 0.0));
+}

@@ -164,6 +164,37 @@ fn resume_ends_identical_to_an_uninterrupted_run() {
     }
 }
 
+/// Collecting the next rollout beside the SVGD steps changes nothing: BGAIL and GAIL runs with
+/// the overlap end bit-identical to serial runs, at every iteration's checkpoint, including a
+/// checkpoint taken while a rollout collected ahead is pending.
+#[test]
+fn overlapped_iterations_end_bit_identical_to_serial_ones() {
+    let task = task_by_name("hopper").unwrap();
+    let demos = demos();
+    for algo in [Algo::Bgail, Algo::Gail] {
+        let run = |lookahead: bool| -> Vec<zoo::checkpoint::Checkpoint> {
+            let mut t = zoo::imitation::trainer::Trainer::new(task, &demos, small_config(algo, 4), 6, 2).unwrap();
+            t.lookahead = lookahead;
+            (0..4)
+                .map(|_| {
+                    t.iterate().unwrap();
+                    t.checkpoint().unwrap()
+                })
+                .collect()
+        };
+        let (overlapped, serial) = (run(true), run(false));
+        for (i, (a, b)) in overlapped.iter().zip(&serial).enumerate() {
+            assert_eq!(a.tensors.keys().collect::<Vec<_>>(), b.tensors.keys().collect::<Vec<_>>());
+            for (name, t) in &a.tensors {
+                assert!(t == &b.tensors[name], "{} iteration {}: {name} differs", algo.name(), i + 1);
+            }
+            for key in ["sampler_rng_word_pos", "rng_word_pos", "disc_rng_word_pos", "env_steps"] {
+                assert_eq!(a.meta(key), b.meta(key), "{} iteration {}: {key}", algo.name(), i + 1);
+            }
+        }
+    }
+}
+
 #[test]
 fn resuming_from_a_corrupt_checkpoint_fails_clearly() {
     let task = task_by_name("hopper").unwrap();

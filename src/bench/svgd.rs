@@ -1,6 +1,6 @@
 //! `zoo bench svgd`: one SVGD step of K discriminator particles on 1000 agent and 1000 expert
-//! pairs, evaluated as one batched computation, against the same step done as K separate
-//! one-particle gradient computations, in the same run.
+//! pairs with the fused particle op, against the same step built from candle's own ops and
+//! against K separate one-particle gradient computations, in the same run.
 
 use anyhow::Result;
 use candle_core::DType;
@@ -18,8 +18,11 @@ pub struct SvgdBench {
     pub bench: &'static str,
     pub particles: usize,
     pub pairs: usize,
-    /// One SVGD step with the K particles as one batched computation.
+    /// One SVGD step with the K particles as one batched computation (the fused op).
     pub batched_step_s: f64,
+    /// The same step with the particles' forward and backward built from candle's own ops.
+    pub unfused_step_s: f64,
+    pub ratio_unfused_to_fused: f64,
     /// The gradients of the K particles computed one particle at a time (kernel step excluded).
     pub separate_grads_s: f64,
     pub ratio_separate_to_batched: f64,
@@ -30,6 +33,8 @@ pub fn bench_svgd(obs_dim: usize, act_dim: usize, particles: usize, pairs: usize
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let config = DiscConfig { particles, ..DiscConfig::default() };
     let mut batched = Discriminator::new(obs_dim, act_dim, config.clone(), DType::F32, &mut rng)?;
+    let mut unfused = Discriminator::new(obs_dim, act_dim, config.clone(), DType::F32, &mut rng)?;
+    unfused.nets.fused = false;
     let singles: Vec<Discriminator> = (0..particles)
         .map(|_| {
             Discriminator::new(obs_dim, act_dim, DiscConfig { particles: 1, ..config.clone() }, DType::F32, &mut rng)
@@ -39,11 +44,14 @@ pub fn bench_svgd(obs_dim: usize, act_dim: usize, particles: usize, pairs: usize
     let act: Vec<f64> = (0..pairs * act_dim).map(|i| (i as f64 * 0.11).cos()).collect();
     let segments = vec![(0..pairs).collect::<Vec<_>>()];
     let p = Pairs::new(&obs, &act, &segments);
-    let (mut b, mut s) = (Vec::new(), Vec::new());
+    let (mut b, mut u, mut s) = (Vec::new(), Vec::new(), Vec::new());
     for _ in 0..repeats + 1 {
         let (r, t) = time(|| batched.svgd_step(&p, &p));
         r?;
         b.push(t);
+        let (r, t) = time(|| unfused.svgd_step(&p, &p));
+        r?;
+        u.push(t);
         let (r, t) = time(|| {
             singles.iter().map(|d| d.grad_log_posterior(&p, &p).map(|_| ())).collect::<candle_core::Result<Vec<_>>>()
         });
@@ -52,11 +60,14 @@ pub fn bench_svgd(obs_dim: usize, act_dim: usize, particles: usize, pairs: usize
     }
     // The first round warms caches and the allocator.
     let (batched_step_s, separate_grads_s) = (median(b[1..].to_vec()), median(s[1..].to_vec()));
+    let unfused_step_s = median(u[1..].to_vec());
     Ok(SvgdBench {
         bench: "svgd",
         particles,
         pairs,
         batched_step_s,
+        unfused_step_s,
+        ratio_unfused_to_fused: unfused_step_s / batched_step_s,
         separate_grads_s,
         ratio_separate_to_batched: separate_grads_s / batched_step_s,
         steps_per_s: 1.0 / batched_step_s,

@@ -268,7 +268,7 @@ impl Runner {
                                 format!("resumed and finished in {:.0} s", t.elapsed().as_secs_f64())
                             }
                             Ok(CellState::Fresh) => format!("finished in {:.0} s", t.elapsed().as_secs_f64()),
-                            Err(e) => format!("FAILED: {}", crate::error_text(&e)),
+                            Err(e) => format!("FAILED: {}", crate::error_text(e)),
                         };
                         if self.verbose {
                             println!(

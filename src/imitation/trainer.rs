@@ -9,6 +9,12 @@
 //! K = 1 is GAIL: the kernel is constant and SVGD reduces to gradient ascent. Checkpoints hold
 //! everything the loop carries (networks, normalisers, optimiser states, generator positions
 //! and every env's state), so a resumed run ends bit-identical to an uninterrupted one.
+//!
+//! The SVGD steps of iteration i need only rollout i and the particles that scored it; rollout
+//! i + 1 needs only the policy after update i (DESIGN.md §4). So the SVGD steps run on their own
+//! thread beside the policy step *and* the next iteration's rollout, which the main thread
+//! collects ahead as soon as the policy is updated. Each part draws from its own random stream,
+//! so the overlap changes no result (tested bit for bit).
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -164,10 +170,14 @@ impl ExpertData {
 /// Wall seconds of each phase of an iteration.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PhaseTimes {
+    /// Collecting this iteration's rollout, where it was not collected ahead (0 when it was).
     pub rollout: f64,
     pub cost: f64,
     /// The policy step, with the SVGD steps running beside it.
     pub policy: f64,
+    /// Collecting the next iteration's rollout ahead, after the policy step, with the SVGD
+    /// steps still running beside it.
+    pub lookahead: f64,
     /// The SVGD steps on their own thread.
     pub discriminator: f64,
 }
@@ -202,6 +212,18 @@ pub struct Trainer {
     pub wall_s: f64,
     seed: u64,
     last_rollout: Option<Rollout>,
+    /// Collect the next rollout beside the SVGD steps (on by default; off gives the same
+    /// results, serially).
+    pub lookahead: bool,
+    /// The next iteration's rollout, collected ahead, with the sampler's state from before it
+    /// (which a checkpoint records, so that a resumed run collects the same rollout again).
+    ahead: Option<(Rollout, SamplerState)>,
+}
+
+/// Where the sampler stands: every env's state and the action noise's stream.
+struct SamplerState {
+    envs: Vec<(EnvSnapshot, f64, usize)>,
+    rng: ChaCha8Rng,
 }
 
 impl Trainer {
@@ -244,6 +266,8 @@ impl Trainer {
             wall_s: 0.0,
             seed,
             last_rollout: None,
+            lookahead: true,
+            ahead: None,
         })
     }
 
@@ -252,8 +276,10 @@ impl Trainer {
         let spec = self.task.spec();
         let clock = Instant::now();
         let mut times = PhaseTimes::default();
-        let rollout: Rollout =
-            self.sampler.collect(&self.agent.policy_weights()?, &self.agent.obs_norm, self.config.batch)?;
+        let rollout: Rollout = match self.ahead.take() {
+            Some((rollout, _)) => rollout,
+            None => self.sampler.collect(&self.agent.policy_weights()?, &self.agent.obs_norm, self.config.batch)?,
+        };
         times.rollout = clock.elapsed().as_secs_f64();
 
         // Line 4: the policy step on the predictive cost of the current particles.
@@ -261,12 +287,14 @@ impl Trainer {
         times.cost = clock.elapsed().as_secs_f64() - times.rollout;
 
         // Lines 6–11: SVGD steps of the particles on this iteration's agent pairs. They need
-        // only the rollout and the particles that scored it, so they run beside the policy step.
+        // only the rollout and the particles that scored it, so they run beside the policy step
+        // and the next rollout.
         let n = rollout.len();
         let segments = rollout.segments();
-        let (agent, rng) = (&mut self.agent, &mut self.rng);
+        let look_ahead = self.lookahead && self.iteration + 1 < self.config.iterations;
+        let (agent, rng, sampler) = (&mut self.agent, &mut self.rng, &mut self.sampler);
         let (disc, disc_rng, expert, config) = (&mut self.disc, &mut self.disc_rng, &self.expert, &self.config);
-        let (update, disc_result) = std::thread::scope(|scope| {
+        let (update, ahead, disc_result) = std::thread::scope(|scope| {
             let svgd = scope.spawn(|| -> Result<(DiscStats, f64)> {
                 let start = Instant::now();
                 let agent_pairs = Pairs {
@@ -287,12 +315,27 @@ impl Trainer {
                 Ok((stats, start.elapsed().as_secs_f64()))
             });
             let reward = if config.true_reward { rollout.rewards.clone() } else { cost.reward() };
+            let policy_start = Instant::now();
             let update = agent.update(&rollout, &reward, rng);
-            (update, svgd.join().expect("the SVGD thread panicked"))
+            let policy_s = policy_start.elapsed().as_secs_f64();
+            // Line 3 of the next iteration, with the updated policy.
+            let ahead = match (&update, look_ahead) {
+                (Ok(_), true) => Some((|| -> Result<(Rollout, SamplerState)> {
+                    let before = SamplerState { envs: sampler.vec_env.snapshots(), rng: sampler.rng().clone() };
+                    let next = sampler.collect(&agent.policy_weights()?, &agent.obs_norm, config.batch)?;
+                    Ok((next, before))
+                })()),
+                _ => None,
+            };
+            let lookahead_s = policy_start.elapsed().as_secs_f64() - policy_s;
+            ((update, policy_s, lookahead_s), ahead, svgd.join().expect("the SVGD thread panicked"))
         });
+        let (update, policy_s, lookahead_s) = update;
         let update = update?;
+        self.ahead = ahead.transpose()?;
         let (disc, disc_s) = disc_result?;
-        times.policy = clock.elapsed().as_secs_f64() - times.rollout - times.cost;
+        times.policy = policy_s;
+        times.lookahead = lookahead_s;
         times.discriminator = disc_s;
         self.iteration += 1;
         self.env_steps += n;
@@ -328,7 +371,12 @@ impl Trainer {
         let mut ckpt = Checkpoint::new(self.task.spec().id, self.config.algo.name());
         self.agent.write_to(&mut ckpt)?;
         self.disc.write_to(&mut ckpt)?;
-        for (i, (snap, ret, len)) in self.sampler.vec_env.snapshots().iter().enumerate() {
+        // The sampler as it stood after this iteration: before a rollout collected ahead.
+        let (envs, sampler_rng) = match &self.ahead {
+            Some((_, before)) => (before.envs.clone(), before.rng.clone()),
+            None => (self.sampler.vec_env.snapshots(), self.sampler.rng().clone()),
+        };
+        for (i, (snap, ret, len)) in envs.iter().enumerate() {
             ckpt.insert_vec(format!("sampler.env{i}.mujoco_state"), snap.mujoco_state.clone());
             ckpt.insert_vec(format!("sampler.env{i}.obs"), snap.obs.clone());
             ckpt.insert_vec(
@@ -345,7 +393,7 @@ impl Trainer {
         ckpt.set_meta("wall_s", self.wall_s);
         ckpt.set_meta("rng_word_pos", self.rng.get_word_pos());
         ckpt.set_meta("disc_rng_word_pos", self.disc_rng.get_word_pos());
-        ckpt.set_meta("sampler_rng_word_pos", self.sampler.rng().get_word_pos());
+        ckpt.set_meta("sampler_rng_word_pos", sampler_rng.get_word_pos());
         Ok(ckpt)
     }
 

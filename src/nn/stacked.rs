@@ -1,21 +1,36 @@
-//! K tanh MLPs of one shape, evaluated as one batched computation: each layer's weights are
-//! stacked into `[K, out, in]`, so a forward pass over all K is a handful of batched matmuls.
-//! SVGD's discriminator particles use this.
+//! K tanh MLPs of one shape, evaluated together on shared inputs. SVGD's discriminator
+//! particles use this.
+//!
+//! The parameters live in one `[K, P]` variable, each row a particle flattened in layer order
+//! (weight `[out, in]` row-major, then bias), the layout SVGD works in. The forward pass is one
+//! fused candle op ([`StackedForward`]) whose backward computes the particles' gradients
+//! directly: built from candle's own ops, the same pass spent most of its time allocating,
+//! zeroing and adding the per-node gradient buffers of its autodiff graph, not in its matmuls.
+//! The op is differentiated once (the discriminator needs no second-order terms), so its
+//! backward is plain code, checked against finite differences and against the candle-op
+//! composition (`StackedMlp::fused = false`).
+
+use std::ops::{Add, Mul, Sub};
+use std::sync::Mutex;
 
 use candle_core::backprop::GradStore;
-use candle_core::{DType, Result, Tensor, Var};
+use candle_core::{CpuStorage, CustomOp2, DType, Layout, Result, Shape, Tensor, Var};
 use rand::Rng;
 
+use super::tanh::tanh_f32;
 use super::{DEVICE, Linear, to_f64};
 
 /// A named tensor: name, shape and values.
 pub type NamedTensor = (String, Vec<usize>, Vec<f64>);
 
 pub struct StackedMlp {
-    /// Per layer: weight `[K, out, in]` and bias `[K, 1, out]`.
-    pub layers: Vec<(Var, Var)>,
+    /// `[K, P]`: particle k's parameters in row k.
+    pub params: Var,
     pub k: usize,
     sizes: Vec<usize>,
+    /// Run the forward pass as the fused op (the default) or as candle's own ops (the
+    /// reference, for tests and `zoo bench svgd`).
+    pub fused: bool,
 }
 
 impl StackedMlp {
@@ -31,19 +46,20 @@ impl StackedMlp {
     ) -> Result<Self> {
         let shapes = super::mlp::layer_shapes(inputs, hidden, outputs, output_scale);
         let mut sizes = vec![inputs];
-        let mut layers = Vec::new();
+        sizes.extend(shapes.iter().map(|s| s.1));
+        // Drawn layer by layer, particle by particle, as K separate MLPs would be.
+        let mut rows = vec![Vec::new(); k];
         for (n_in, n_out, scale) in shapes {
-            let particles =
-                (0..k).map(|_| Linear::new(n_in, n_out, scale, DType::F64, rng)).collect::<Result<Vec<_>>>()?;
-            let weights = particles.iter().map(|l| l.weight.as_tensor().clone()).collect::<Vec<_>>();
-            let biases = particles.iter().map(|l| l.bias.as_tensor().unsqueeze(0)).collect::<Result<Vec<_>>>()?;
-            layers.push((
-                Var::from_tensor(&Tensor::stack(&weights, 0)?.to_dtype(dtype)?)?,
-                Var::from_tensor(&Tensor::stack(&biases, 0)?.to_dtype(dtype)?)?,
-            ));
-            sizes.push(n_out);
+            for row in rows.iter_mut() {
+                let layer = Linear::new(n_in, n_out, scale, DType::F64, rng)?;
+                row.push((to_f64(layer.weight.as_tensor())?, to_f64(layer.bias.as_tensor())?));
+            }
         }
-        Ok(Self { layers, k, sizes })
+        let flat: Vec<f64> =
+            rows.into_iter().flat_map(|layers| layers.into_iter().flat_map(|(w, b)| [w, b]).flatten()).collect();
+        let p = flat.len() / k;
+        let params = Var::from_tensor(&Tensor::from_vec(flat, (k, p), &DEVICE)?.to_dtype(dtype)?)?;
+        Ok(Self { params, k, sizes, fused: true })
     }
 
     pub fn sizes(&self) -> &[usize] {
@@ -51,95 +67,307 @@ impl StackedMlp {
     }
 
     pub fn dtype(&self) -> DType {
-        self.layers[0].0.dtype()
+        self.params.dtype()
+    }
+
+    /// Scalars per particle.
+    pub fn particle_len(&self) -> usize {
+        self.sizes.windows(2).map(|w| w[0] * w[1] + w[1]).sum()
     }
 
     /// Every particle applied to the same rows `x` `[B, in]`; returns `[K, B, out]`.
     pub fn forward_shared(&self, x: &Tensor) -> Result<Tensor> {
-        let (b, d) = x.dims2()?;
-        self.forward(&x.unsqueeze(0)?.broadcast_as((self.k, b, d))?.contiguous()?)
+        if !self.fused {
+            return self.forward_shared_unfused(x);
+        }
+        x.contiguous()?.apply_op2(self.params.as_tensor(), StackedForward::new(self.sizes.clone(), self.k))
     }
 
-    /// Particle k applied to `x[k]`: `[K, B, in]` → `[K, B, out]`.
-    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let mut h = x.clone();
-        for (i, (w, b)) in self.layers.iter().enumerate() {
-            h = super::mlp::add_bias(&h.matmul(&w.as_tensor().transpose(1, 2)?)?, b.as_tensor())?;
-            if i + 1 < self.layers.len() {
+    /// The same function built from candle's own ops (narrow, matmul, broadcast add, tanh):
+    /// the reference the fused op is checked and benchmarked against.
+    fn forward_shared_unfused(&self, x: &Tensor) -> Result<Tensor> {
+        let (b, _) = x.dims2()?;
+        let mut h = x.unsqueeze(0)?.broadcast_as((self.k, b, self.sizes[0]))?.contiguous()?;
+        let mut offset = 0;
+        let layers = self.sizes.len() - 1;
+        for (i, w) in self.sizes.windows(2).enumerate() {
+            let (n_in, n_out) = (w[0], w[1]);
+            let weight = self.params.narrow(1, offset, n_in * n_out)?.reshape((self.k, n_out, n_in))?;
+            let bias = self.params.narrow(1, offset + n_in * n_out, n_out)?.reshape((self.k, 1, n_out))?;
+            offset += n_in * n_out + n_out;
+            h = h.matmul(&weight.transpose(1, 2)?)?.broadcast_add(&bias)?;
+            if i + 1 < layers {
                 h = super::tanh::tanh(&h)?;
             }
         }
         Ok(h)
     }
 
-    /// Parameters per particle, in layer order (weight then bias), as K flat vectors.
+    /// Parameters per particle, as K flat vectors.
     pub fn particles(&self) -> Result<Vec<Vec<f64>>> {
-        let mut out = vec![Vec::new(); self.k];
-        for (w, b) in &self.layers {
-            for t in [w, b] {
-                let data = to_f64(t.as_tensor())?;
-                let per = data.len() / self.k;
-                for (k, chunk) in data.chunks(per).enumerate() {
-                    out[k].extend_from_slice(chunk);
-                }
-            }
-        }
-        Ok(out)
+        let p = self.particle_len();
+        Ok(to_f64(self.params.as_tensor())?.chunks(p).map(<[f64]>::to_vec).collect())
     }
 
     /// The gradient of every particle's parameters, laid out as [`Self::particles`].
     pub fn particle_grads(&self, grads: &GradStore) -> Result<Vec<Vec<f64>>> {
-        let mut out = vec![Vec::new(); self.k];
-        for (w, b) in &self.layers {
-            for t in [w, b] {
-                let data = match grads.get(t.as_tensor()) {
-                    Some(g) => to_f64(g)?,
-                    None => vec![0.0; t.elem_count()],
-                };
-                let per = data.len() / self.k;
-                for (k, chunk) in data.chunks(per).enumerate() {
-                    out[k].extend_from_slice(chunk);
-                }
-            }
-        }
-        Ok(out)
+        let p = self.particle_len();
+        let data = match grads.get(self.params.as_tensor()) {
+            Some(g) => to_f64(g)?,
+            None => vec![0.0; self.k * p],
+        };
+        Ok(data.chunks(p).map(<[f64]>::to_vec).collect())
     }
 
     /// Sets every particle's parameters from K flat vectors.
     pub fn set_particles(&self, particles: &[Vec<f64>]) -> Result<()> {
         assert_eq!(particles.len(), self.k);
-        let mut offset = 0;
-        for (w, b) in &self.layers {
-            for t in [w, b] {
-                let per = t.elem_count() / self.k;
-                let data: Vec<f64> = particles.iter().flat_map(|p| p[offset..offset + per].iter().copied()).collect();
-                t.set(&Tensor::from_vec(data, t.shape(), &DEVICE)?.to_dtype(t.dtype())?)?;
-                offset += per;
-            }
-        }
-        Ok(())
+        let p = self.particle_len();
+        assert!(particles.iter().all(|row| row.len() == p));
+        let flat: Vec<f64> = particles.concat();
+        self.params.set(&Tensor::from_vec(flat, (self.k, p), &DEVICE)?.to_dtype(self.dtype())?)
     }
 
-    /// Scalars per particle.
-    pub fn particle_len(&self) -> usize {
-        self.layers.iter().map(|(w, b)| (w.elem_count() + b.elem_count()) / self.k).sum()
-    }
-
-    /// Per-particle tensors named `<k>.l<i>.weight` / `<k>.l<i>.bias`, shapes `[out, in]` / `[out]`.
+    /// Per-particle tensors named `<k>.l<i>.weight` / `<k>.l<i>.bias`, shapes `[out, in]` / `[out]`,
+    /// layer by layer.
     pub fn named_particle_tensors(&self) -> Result<Vec<NamedTensor>> {
+        let particles = self.particles()?;
         let mut out = Vec::new();
-        for (i, (w, b)) in self.layers.iter().enumerate() {
-            let (wd, bd) = (to_f64(w.as_tensor())?, to_f64(b.as_tensor())?);
-            let (n_out, n_in) = (self.sizes[i + 1], self.sizes[i]);
-            for k in 0..self.k {
-                out.push((
-                    format!("{k}.l{i}.weight"),
-                    vec![n_out, n_in],
-                    wd[k * n_out * n_in..(k + 1) * n_out * n_in].to_vec(),
-                ));
-                out.push((format!("{k}.l{i}.bias"), vec![n_out], bd[k * n_out..(k + 1) * n_out].to_vec()));
+        let mut offset = 0;
+        for (i, w) in self.sizes.windows(2).enumerate() {
+            let (n_in, n_out) = (w[0], w[1]);
+            for (k, row) in particles.iter().enumerate() {
+                out.push((format!("{k}.l{i}.weight"), vec![n_out, n_in], row[offset..offset + n_in * n_out].to_vec()));
+                out.push((format!("{k}.l{i}.bias"), vec![n_out], row[offset + n_in * n_out..][..n_out].to_vec()));
             }
+            offset += n_in * n_out + n_out;
         }
         Ok(out)
+    }
+}
+
+/// The floating-point types the fused op runs in: tanh is the fast f32 one in f32 (as in
+/// [`super::tanh`]) and libm's in f64.
+trait Float: Copy + Send + Sync + 'static + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> {
+    const ZERO: Self;
+    const ONE: Self;
+    fn tanh(self) -> Self;
+}
+
+impl Float for f32 {
+    const ZERO: Self = 0.0;
+    const ONE: Self = 1.0;
+    fn tanh(self) -> Self {
+        tanh_f32(self)
+    }
+}
+
+impl Float for f64 {
+    const ZERO: Self = 0.0;
+    const ONE: Self = 1.0;
+    fn tanh(self) -> Self {
+        f64::tanh(self)
+    }
+}
+
+/// `dst[m×n] (+)= lhs[m×k] · rhs[k×n]`, each given by its (row, column) strides.
+#[allow(clippy::too_many_arguments)]
+fn gemm<T: Float>(
+    (m, n, k): (usize, usize, usize),
+    dst: &mut [T],
+    dst_strides: (usize, usize),
+    accumulate: bool,
+    lhs: &[T],
+    lhs_strides: (usize, usize),
+    rhs: &[T],
+    rhs_strides: (usize, usize),
+) {
+    let extent = |(rs, cs): (usize, usize), rows: usize, cols: usize| (rows - 1) * rs + (cols - 1) * cs + 1;
+    assert!(dst.len() >= extent(dst_strides, m, n));
+    assert!(lhs.len() >= extent(lhs_strides, m, k) && rhs.len() >= extent(rhs_strides, k, n));
+    // SAFETY: the asserts above keep every access inside the three slices, and `dst` does not
+    // alias the inputs (it is borrowed mutably).
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            dst_strides.1 as isize,
+            dst_strides.0 as isize,
+            accumulate,
+            lhs.as_ptr(),
+            lhs_strides.1 as isize,
+            lhs_strides.0 as isize,
+            rhs.as_ptr(),
+            rhs_strides.1 as isize,
+            rhs_strides.0 as isize,
+            T::ONE,
+            T::ONE,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        )
+    }
+}
+
+/// Each layer's activations of every particle, kept from the forward pass for the backward.
+enum Activations {
+    F32(Vec<Vec<Vec<f32>>>),
+    F64(Vec<Vec<Vec<f64>>>),
+}
+
+/// `(x [B, in], params [K, P]) → [K, B, out]`: every particle's MLP on the shared rows.
+struct StackedForward {
+    sizes: Vec<usize>,
+    k: usize,
+    /// Per particle, the outputs of the hidden layers (after tanh).
+    saved: Mutex<Option<Activations>>,
+}
+
+impl StackedForward {
+    fn new(sizes: Vec<usize>, k: usize) -> Self {
+        Self { sizes, k, saved: Mutex::new(None) }
+    }
+
+    /// The forward pass; returns the outputs `[K·B·out]` and each particle's hidden activations.
+    fn forward<T: Float>(&self, x: &[T], params: &[T]) -> (Vec<T>, Vec<Vec<Vec<T>>>) {
+        let b = x.len() / self.sizes[0];
+        let p = params.len() / self.k;
+        let layers = self.sizes.len() - 1;
+        let n_out = self.sizes[layers];
+        let mut out = vec![T::ZERO; self.k * b * n_out];
+        let mut saved = Vec::with_capacity(self.k);
+        for k in 0..self.k {
+            let theta = &params[k * p..(k + 1) * p];
+            let mut hidden: Vec<Vec<T>> = Vec::with_capacity(layers - 1);
+            let mut offset = 0;
+            for (i, w) in self.sizes.windows(2).enumerate() {
+                let (n_in, n_o) = (w[0], w[1]);
+                let (weight, bias) = (&theta[offset..offset + n_in * n_o], &theta[offset + n_in * n_o..][..n_o]);
+                offset += n_in * n_o + n_o;
+                let input: &[T] = if i == 0 { x } else { &hidden[i - 1] };
+                let mut z = vec![T::ZERO; b * n_o];
+                // z = input · weightᵀ, then + bias (the order candle's ops add them in).
+                gemm((b, n_o, n_in), &mut z, (n_o, 1), false, input, (n_in, 1), weight, (1, n_in));
+                for row in z.chunks_mut(n_o) {
+                    row.iter_mut().zip(bias).for_each(|(v, &c)| *v = *v + c);
+                }
+                if i + 1 < layers {
+                    z.iter_mut().for_each(|v| *v = v.tanh());
+                    hidden.push(z);
+                } else {
+                    out[k * b * n_o..(k + 1) * b * n_o].copy_from_slice(&z);
+                }
+            }
+            saved.push(hidden);
+        }
+        (out, saved)
+    }
+
+    /// The gradient of Σ grad_out ⊙ output with respect to every particle's parameters, `[K·P]`.
+    fn backward<T: Float>(&self, x: &[T], params: &[T], hidden: &[Vec<Vec<T>>], grad_out: &[T]) -> Vec<T> {
+        let b = x.len() / self.sizes[0];
+        let p = params.len() / self.k;
+        let layers = self.sizes.len() - 1;
+        let mut grads = vec![T::ZERO; self.k * p];
+        // Where each layer's weight starts inside a particle.
+        let mut offsets = vec![0];
+        for w in self.sizes.windows(2) {
+            offsets.push(offsets.last().unwrap() + w[0] * w[1] + w[1]);
+        }
+        for k in 0..self.k {
+            let theta = &params[k * p..(k + 1) * p];
+            let g = &mut grads[k * p..(k + 1) * p];
+            let n_last = self.sizes[layers];
+            // δ of the current layer's pre-activation, [B, out].
+            let mut delta: Vec<T> = grad_out[k * b * n_last..(k + 1) * b * n_last].to_vec();
+            for i in (0..layers).rev() {
+                let (n_in, n_o) = (self.sizes[i], self.sizes[i + 1]);
+                let input: &[T] = if i == 0 { x } else { &hidden[k][i - 1] };
+                let (gw, rest) = g[offsets[i]..offsets[i + 1]].split_at_mut(n_in * n_o);
+                // ∂W = δᵀ · input ([out, in]); ∂b = Σ_rows δ.
+                gemm((n_o, n_in, b), gw, (n_in, 1), false, &delta, (1, n_o), input, (n_in, 1));
+                for row in delta.chunks(n_o) {
+                    rest.iter_mut().zip(row).for_each(|(s, &d)| *s = *s + d);
+                }
+                if i == 0 {
+                    break;
+                }
+                // δ_prev = (δ · W) ⊙ (1 − h²), with h the previous layer's tanh output.
+                let weight = &theta[offsets[i]..offsets[i] + n_in * n_o];
+                let mut prev = vec![T::ZERO; b * n_in];
+                gemm((b, n_in, n_o), &mut prev, (n_in, 1), false, &delta, (n_o, 1), weight, (n_in, 1));
+                prev.iter_mut().zip(input).for_each(|(d, &h)| *d = *d * (T::ONE - h * h));
+                delta = prev;
+            }
+        }
+        grads
+    }
+}
+
+fn slice<'a, T>(data: &'a [T], layout: &Layout, what: &str) -> Result<&'a [T]> {
+    let (start, end) = layout
+        .contiguous_offsets()
+        .ok_or_else(|| candle_core::Error::Msg(format!("stacked MLP: {what} must be contiguous")))?;
+    Ok(&data[start..end])
+}
+
+impl CustomOp2 for StackedForward {
+    fn name(&self) -> &'static str {
+        "zoo-stacked-mlp"
+    }
+
+    fn cpu_fwd(&self, x: &CpuStorage, xl: &Layout, p: &CpuStorage, pl: &Layout) -> Result<(CpuStorage, Shape)> {
+        let b = xl.shape().dims()[0];
+        let shape = Shape::from((self.k, b, *self.sizes.last().expect("an MLP has layers")));
+        let (out, saved) = match (x, p) {
+            (CpuStorage::F32(x), CpuStorage::F32(p)) => {
+                let (out, h) = self.forward(slice(x, xl, "x")?, slice(p, pl, "params")?);
+                (CpuStorage::F32(out), Activations::F32(h))
+            }
+            (CpuStorage::F64(x), CpuStorage::F64(p)) => {
+                let (out, h) = self.forward(slice(x, xl, "x")?, slice(p, pl, "params")?);
+                (CpuStorage::F64(out), Activations::F64(h))
+            }
+            _ => candle_core::bail!("stacked MLP: f32 or f64 inputs and parameters of one dtype"),
+        };
+        *self.saved.lock().expect("activations lock") = Some(saved);
+        Ok((out, shape))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        params: &Tensor,
+        _res: &Tensor,
+        grad_res: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>)> {
+        let saved = self.saved.lock().expect("activations lock");
+        let saved =
+            saved.as_ref().ok_or_else(|| candle_core::Error::Msg("stacked MLP: backward before forward".into()))?;
+        let grad = match saved {
+            Activations::F32(h) => {
+                let g = self.backward(
+                    &x.flatten_all()?.to_vec1::<f32>()?,
+                    &params.flatten_all()?.to_vec1::<f32>()?,
+                    h,
+                    &grad_res.flatten_all()?.to_vec1::<f32>()?,
+                );
+                Tensor::from_vec(g, params.shape(), params.device())?
+            }
+            Activations::F64(h) => {
+                let g = self.backward(
+                    &x.flatten_all()?.to_vec1::<f64>()?,
+                    &params.flatten_all()?.to_vec1::<f64>()?,
+                    h,
+                    &grad_res.flatten_all()?.to_vec1::<f64>()?,
+                );
+                Tensor::from_vec(g, params.shape(), params.device())?
+            }
+        };
+        // The inputs are data, not parameters: no gradient flows to them.
+        Ok((None, Some(grad)))
     }
 }
