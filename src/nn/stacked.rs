@@ -80,10 +80,10 @@ impl StackedMlp {
         if !self.fused {
             return self.forward_shared_unfused(x);
         }
-        x.contiguous()?.apply_op2(self.params.as_tensor(), StackedForward::new(self.sizes.clone(), self.k))
+        fused_forward(x, self.params.as_tensor(), &self.sizes)
     }
 
-    /// The same function built from candle's own ops (narrow, matmul, broadcast add, tanh):
+    /// The same function built from candle's own ops, as zoo computed it before the fused op:
     /// the reference the fused op is checked and benchmarked against.
     fn forward_shared_unfused(&self, x: &Tensor) -> Result<Tensor> {
         let (b, _) = x.dims2()?;
@@ -95,7 +95,7 @@ impl StackedMlp {
             let weight = self.params.narrow(1, offset, n_in * n_out)?.reshape((self.k, n_out, n_in))?;
             let bias = self.params.narrow(1, offset + n_in * n_out, n_out)?.reshape((self.k, 1, n_out))?;
             offset += n_in * n_out + n_out;
-            h = h.matmul(&weight.transpose(1, 2)?)?.broadcast_add(&bias)?;
+            h = super::mlp::add_bias(&h.matmul(&weight.transpose(1, 2)?)?, &bias)?;
             if i + 1 < layers {
                 h = super::tanh::tanh(&h)?;
             }
@@ -144,6 +144,14 @@ impl StackedMlp {
         }
         Ok(out)
     }
+}
+
+/// K tanh MLPs of layer sizes `sizes` applied to the same rows: `x` `[B, in]` and `params`
+/// `[K, P]` (each row one MLP, flattened weight `[out, in]` then bias, layer by layer) give
+/// `[K, B, out]`, differentiable in `params`.
+fn fused_forward(x: &Tensor, params: &Tensor, sizes: &[usize]) -> Result<Tensor> {
+    let k = params.dims2()?.0;
+    x.contiguous()?.apply_op2(&params.contiguous()?, StackedForward::new(sizes.to_vec(), k))
 }
 
 /// The floating-point types the fused op runs in: tanh is the fast f32 one in f32 (as in
