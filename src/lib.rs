@@ -13,6 +13,7 @@ pub mod imitation;
 pub mod nn;
 pub mod preset;
 pub mod rl;
+pub mod run;
 pub mod server;
 
 /// An error and its causes as one line, `outer: inner: …`, naming each cause once: many

@@ -1,5 +1,6 @@
 //! The `zoo` command line. Each subcommand is a thin layer over the library.
 
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -386,11 +387,19 @@ fn main() -> ExitCode {
     }
     keep_freed_memory();
     let cli = Cli::parse();
+    // Trainings and grids stop cleanly on SIGTERM/SIGINT (zoo::run); other commands keep the
+    // default action.
+    if matches!(cli.command, Command::Train(_) | Command::Expert(_) | Command::Experiment(_)) {
+        zoo::run::stop_on_signals();
+    }
     match run(cli) {
         Ok(code) => code,
         Err(err) => {
             eprintln!("error: {}", zoo::error_text(&err));
-            ExitCode::FAILURE
+            match err.downcast_ref::<zoo::run::RunError>() {
+                Some(e) => ExitCode::from(e.exit_code()),
+                None => ExitCode::FAILURE,
+            }
         }
     }
 }
@@ -548,7 +557,9 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     .await
                     .with_context(|| format!("cannot listen on {}", config.addr))?;
                 println!("listening on http://{}", listener.local_addr()?);
-                zoo::server::serve(registry, config, listener).await?;
+                zoo::server::serve_until(registry, config, listener, zoo::server::stop_signal()).await?;
+                // stdout may be gone by now (a closed pipe); the exit status says it all.
+                let _ = writeln!(std::io::stdout(), "stopped");
                 anyhow::Ok(())
             })?;
             Ok(ExitCode::SUCCESS)

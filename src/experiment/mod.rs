@@ -14,7 +14,7 @@ pub mod report;
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::sync::Mutex;
 use std::time::Instant;
 
@@ -23,6 +23,7 @@ use anyhow::{Context, Result, bail};
 use crate::checkpoint::write_atomic;
 use crate::envs::Task;
 use crate::imitation::trainer::Algo;
+use crate::run::RunError;
 
 /// One run of the grid.
 #[derive(Clone, Copy)]
@@ -161,6 +162,9 @@ impl Runner {
         }
         let demos = demos.display().to_string();
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        // A cell another process is training is left as it is, log and all. (Its `zoo train`
+        // takes the lock itself; this only keeps a busy cell's folder untouched.)
+        drop(crate::run::RunLock::acquire(&dir)?);
         let iters = iterations.to_string();
         let seed = cell.seed.to_string();
         let out = dir.display().to_string();
@@ -187,15 +191,24 @@ impl Runner {
             args.push("--resume");
         }
         let log = std::fs::OpenOptions::new().create(true).append(true).open(dir.join("train.log"))?;
-        let status = Command::new(&self.zoo)
+        let mut child = crate::run::run_child(&self.zoo)
             .args(&args)
             .stdin(Stdio::null())
             .stdout(log.try_clone()?)
             .stderr(log)
-            .status()
+            .spawn()
             .with_context(|| format!("starting {}", self.zoo.display()))?;
-        if !status.success() {
-            bail!("{}: training failed ({status}); see {}", cell.label(), dir.join("train.log").display());
+        let status = crate::run::wait_passing_stop(&mut child)?;
+        match status.code() {
+            Some(0) => {}
+            Some(c) if c == i32::from(crate::run::EXIT_BUSY) => {
+                return Err(RunError::Busy { dir: dir.display().to_string(), pid: None }.into());
+            }
+            Some(c) if c > 128 => {
+                let iteration = trained_iterations(&dir.join("metrics.csv")).unwrap_or(0);
+                return Err(RunError::Stopped { signal: c - 128, iteration }.into());
+            }
+            _ => bail!("{}: training failed ({status}); see {}", cell.label(), dir.join("train.log").display()),
         }
         self.evaluate(&dir.join("last.safetensors"), &dir.join("eval.json"))?;
         Ok(before)
@@ -223,7 +236,7 @@ impl Runner {
     fn evaluate(&self, checkpoint: &Path, out: &Path) -> Result<()> {
         let episodes = self.episodes.to_string();
         let ckpt = checkpoint.display().to_string();
-        let output = Command::new(&self.zoo)
+        let output = crate::run::run_child(&self.zoo)
             .args(["eval", "--checkpoint", &ckpt, "--episodes", &episodes, "--workers", "1", "--json"])
             .stdin(Stdio::null())
             .output()
@@ -248,12 +261,15 @@ impl Runner {
             self.evaluate_expert(task)?;
         }
         let queue = Mutex::new(cells.iter().enumerate().collect::<VecDeque<_>>());
-        let failures = Mutex::new(Vec::new());
+        let (failures, busy, stopped) = (Mutex::new(Vec::new()), Mutex::new(Vec::new()), Mutex::new(0));
         let start = Instant::now();
         std::thread::scope(|s| {
             for _ in 0..jobs.clamp(1, cells.len().max(1)) {
                 s.spawn(|| {
                     loop {
+                        if crate::run::stop_requested().is_some() {
+                            break;
+                        }
                         let Some((i, cell)) = queue.lock().unwrap().pop_front() else { break };
                         let t = Instant::now();
                         let result = self.run_cell(cell);
@@ -268,7 +284,13 @@ impl Runner {
                                 format!("resumed and finished in {:.0} s", t.elapsed().as_secs_f64())
                             }
                             Ok(CellState::Fresh) => format!("finished in {:.0} s", t.elapsed().as_secs_f64()),
-                            Err(e) => format!("FAILED: {}", crate::error_text(e)),
+                            Err(e) => match e.downcast_ref::<RunError>() {
+                                Some(RunError::Busy { .. }) => "busy: another process is training it".to_string(),
+                                Some(RunError::Stopped { iteration, .. }) => {
+                                    format!("stopped at iteration {iteration}, resumable")
+                                }
+                                _ => format!("FAILED: {}", crate::error_text(e)),
+                            },
                         };
                         if self.verbose {
                             println!(
@@ -280,7 +302,15 @@ impl Runner {
                             );
                         }
                         if let Err(e) = result {
-                            failures.lock().unwrap().push(format!("{}: {}", cell.label(), crate::error_text(&e)));
+                            match e.downcast_ref::<RunError>() {
+                                Some(RunError::Busy { .. }) => busy.lock().unwrap().push(cell.label()),
+                                Some(RunError::Stopped { .. }) => *stopped.lock().unwrap() += 1,
+                                _ => failures.lock().unwrap().push(format!(
+                                    "{}: {}",
+                                    cell.label(),
+                                    crate::error_text(&e)
+                                )),
+                            }
                         }
                     }
                 });
@@ -289,6 +319,14 @@ impl Runner {
         let failures = failures.into_inner().unwrap();
         if !failures.is_empty() {
             bail!("{} of {} runs failed:\n  {}", failures.len(), cells.len(), failures.join("\n  "));
+        }
+        if let Some(signal) = crate::run::stop_requested() {
+            return Err(RunError::GridStopped { signal, stopped: stopped.into_inner().unwrap() }.into());
+        }
+        let busy = busy.into_inner().unwrap();
+        if !busy.is_empty() {
+            let dirs = busy.join(", ");
+            return Err(RunError::Busy { dir: format!("{} run folder(s) ({dirs})", busy.len()), pid: None }.into());
         }
         Ok(())
     }

@@ -31,8 +31,8 @@ use super::demos::Demonstrations;
 use super::discriminator::{DiscConfig, DiscStats, Discriminator, Likelihood, Pairs};
 use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::envs::{EnvSnapshot, Task};
-use crate::rl::expert::progress_bar;
 use crate::rl::{Agent, AgentConfig, Rollout, Sampler};
+use crate::run::{RunError, RunLock, checkpoint_path, last_path, progress_bar, stop_requested, truncate_metrics};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
@@ -467,17 +467,21 @@ fn unhex(s: &str) -> Option<[u8; 32]> {
 }
 
 /// Runs (or resumes) a training into `opts.out`: `metrics.csv`, `ckpt-<iter>.safetensors` and
-/// `last.safetensors`.
+/// `last.safetensors`. The folder is locked for the run's life ([`RunLock`]); a stop signal
+/// ends it after the current iteration with its checkpoint written ([`RunError::Stopped`]).
 pub fn train(
     task: &'static dyn Task,
     demos: &Demonstrations,
     config: ImitationConfig,
     opts: &TrainOptions,
 ) -> Result<PathBuf> {
-    let last = opts.out.join("last.safetensors");
+    let last = last_path(&opts.out);
     let metrics_path = opts.out.join("metrics.csv");
-    // The trainer checks its inputs first, so a refused run leaves no output folder behind.
+    // The trainer checks its inputs first, so a refused run leaves no output folder behind, and
+    // it writes nothing before it holds the folder's lock.
+    let _lock;
     let mut trainer = if opts.resume && last.exists() {
+        _lock = RunLock::acquire(&opts.out)?;
         let ckpt = Checkpoint::load(&last)?;
         let mut t = Trainer::resume(&ckpt, &last.display().to_string(), demos, opts.workers)?;
         if let Some(n) = opts.extend_to {
@@ -491,11 +495,12 @@ pub fn train(
             }
             t.config.iterations = n;
         }
-        crate::rl::expert::truncate_metrics(&metrics_path, t.iteration, METRICS_HEADER)?;
+        truncate_metrics(&metrics_path, t.iteration, METRICS_HEADER)?;
         t
     } else {
         let t = Trainer::new(task, demos, config, opts.seed, opts.workers)?;
         std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
+        _lock = RunLock::acquire(&opts.out)?;
         std::fs::write(&metrics_path, format!("{METRICS_HEADER}\n"))?;
         t
     };
@@ -532,8 +537,18 @@ pub fn train(
             metrics.flush()?;
             let mut ckpt = trainer.checkpoint()?;
             ckpt.set_meta("eval_return", eval_return);
-            ckpt.save(&opts.out.join(format!("ckpt-{}.safetensors", trainer.iteration)))?;
+            ckpt.save(&checkpoint_path(&opts.out, trainer.iteration))?;
             ckpt.save(&last)?;
+        }
+        if let Some(signal) = stop_requested() {
+            // Between iterations: the row just written and the checkpoint agree, and a resume
+            // carries on from here exactly.
+            if !checkpointing {
+                metrics.flush()?;
+                trainer.checkpoint()?.save(&last)?;
+            }
+            bar.finish_and_clear();
+            return Err(RunError::Stopped { signal, iteration: trainer.iteration }.into());
         }
     }
     bar.finish_and_clear();

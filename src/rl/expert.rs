@@ -1,12 +1,11 @@
 //! Training an expert by TRPO on the true reward (`zoo expert`), checkpointing as it goes.
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
 use candle_core::DType;
-use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -14,6 +13,7 @@ use super::{Agent, Sampler};
 use crate::checkpoint::Checkpoint;
 use crate::envs::Task;
 use crate::preset::ExpertPreset;
+use crate::run::{RunError, RunLock, checkpoint_path, last_path, progress_bar, stop_requested, truncate_metrics};
 
 pub const METRICS_HEADER: &str = "iteration,env_steps,wall_s,mean_return,episodes,mean_kl,entropy,value_loss";
 
@@ -44,15 +44,16 @@ fn save(
     ckpt.set_meta("seed", opts.seed);
     ckpt.set_meta("wall_s", wall);
     ckpt.set_meta("rng_word_pos", rng.get_word_pos());
-    ckpt.save(&opts.out.join(format!("ckpt-{iteration}.safetensors")))?;
-    ckpt.save(&opts.out.join("last.safetensors"))?;
+    ckpt.save(&checkpoint_path(&opts.out, iteration))?;
+    ckpt.save(&last_path(&opts.out))?;
     Ok(())
 }
 
 pub fn train_expert(task: &'static dyn Task, preset: &ExpertPreset, opts: &ExpertOptions) -> Result<PathBuf> {
     let spec = task.spec();
     std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
-    let last = opts.out.join("last.safetensors");
+    let _lock = RunLock::acquire(&opts.out)?;
+    let last = last_path(&opts.out);
     let metrics_path = opts.out.join("metrics.csv");
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
     let (mut agent, mut iteration, mut env_steps, mut wall_before) = if opts.resume && last.exists() {
@@ -95,41 +96,17 @@ pub fn train_expert(task: &'static dyn Task, preset: &ExpertPreset, opts: &Exper
         )?;
         bar.set_message(format!("return {mean_return:.1}"));
         bar.inc(1);
-        if iteration % preset.checkpoint_every == 0 || env_steps >= total {
+        let stop = stop_requested();
+        if iteration % preset.checkpoint_every == 0 || env_steps >= total || stop.is_some() {
             metrics.flush()?;
             save(&agent, task, opts, iteration, env_steps, wall, &rng)?;
+        }
+        if let Some(signal) = stop {
+            bar.finish_and_clear();
+            return Err(RunError::Stopped { signal, iteration }.into());
         }
     }
     wall_before += start.elapsed().as_secs_f64();
     bar.finish_with_message(format!("done in {wall_before:.0} s"));
     Ok(last)
-}
-
-/// Drops metric rows past `iteration`, so a resumed run continues the file cleanly.
-pub fn truncate_metrics(path: &Path, iteration: usize, header: &str) -> Result<()> {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|_| format!("{header}\n"));
-    let mut kept: Vec<&str> = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let keep =
-            i == 0 || line.split(',').next().and_then(|v| v.parse::<usize>().ok()).is_some_and(|it| it <= iteration);
-        if keep {
-            kept.push(line);
-        }
-    }
-    std::fs::write(path, kept.join("\n") + "\n")?;
-    Ok(())
-}
-
-pub fn progress_bar(show: bool, len: u64, pos: u64) -> ProgressBar {
-    if !show {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new(len);
-    bar.set_style(
-        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} it  {msg}  (eta {eta})")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    bar.set_position(pos);
-    bar
 }

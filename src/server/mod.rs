@@ -143,6 +143,20 @@ pub async fn serve(
     config: ServerConfig,
     listener: tokio::net::TcpListener,
 ) -> std::io::Result<()> {
+    serve_until(registry, config, listener, std::future::pending()).await
+}
+
+/// How long requests in flight at shutdown are given to finish.
+pub const DRAIN_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// Serves until `shutdown` completes, then stops accepting connections and lets the requests
+/// in flight finish (within [`DRAIN_TIMEOUT`]).
+pub async fn serve_until(
+    registry: Arc<Registry>,
+    config: ServerConfig,
+    listener: tokio::net::TcpListener,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> std::io::Result<()> {
     let watcher = registry.clone();
     tokio::spawn(async move {
         let mut tick = tokio::time::interval(config.rescan);
@@ -156,7 +170,37 @@ pub async fn serve(
             }
         }
     });
-    axum::serve(listener, router(registry, config.body_limit)).await
+    let (stopping, stopped) = tokio::sync::oneshot::channel::<()>();
+    let server = axum::serve(listener, router(registry, config.body_limit)).with_graceful_shutdown(async move {
+        shutdown.await;
+        let _ = stopping.send(());
+    });
+    tokio::select! {
+        result = server => result,
+        () = async {
+            if stopped.await.is_ok() {
+                tokio::time::sleep(DRAIN_TIMEOUT).await;
+            } else {
+                std::future::pending::<()>().await;
+            }
+        } => {
+            eprintln!("zoo serve: requests still open after {DRAIN_TIMEOUT:?}; closing them");
+            Ok(())
+        }
+    }
+}
+
+/// Completes on SIGTERM or SIGINT: what `zoo serve` stops on.
+pub async fn stop_signal() {
+    use tokio::signal::unix::{SignalKind, signal};
+    let (mut term, mut int) = match (signal(SignalKind::terminate()), signal(SignalKind::interrupt())) {
+        (Ok(t), Ok(i)) => (t, i),
+        _ => return std::future::pending().await,
+    };
+    tokio::select! {
+        _ = term.recv() => {}
+        _ = int.recv() => {}
+    }
 }
 
 /// Parses a JSON body into `T`, turning every failure into a 4xx that says what was wrong.

@@ -1,0 +1,350 @@
+//! Runs under schedulers and mistakes, with the real binary: one writer per run folder, a clean
+//! stop on SIGTERM, no cell outliving its grid, and `zoo serve` draining on SIGTERM.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn zoo_cmd(args: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_zoo"));
+    c.args(args).current_dir(env!("CARGO_MANIFEST_DIR")).stdin(Stdio::null());
+    c
+}
+
+fn spawn_quiet(args: &[&str]) -> Child {
+    zoo_cmd(args).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().expect("start zoo")
+}
+
+fn signal(pid: u32, sig: libc::c_int) {
+    // SAFETY: kill on a process this test started.
+    assert_eq!(unsafe { libc::kill(pid as libc::pid_t, sig) }, 0, "kill {pid}");
+}
+
+fn alive(pid: u32) -> bool {
+    // A reaped or exited (zombie) process counts as gone.
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .map(|s| !s.rsplit(')').next().unwrap_or("").trim_start().starts_with('Z'))
+        .unwrap_or(false)
+}
+
+fn metric_rows(dir: &Path) -> usize {
+    std::fs::read_to_string(dir.join("metrics.csv")).map(|s| s.lines().count().saturating_sub(1)).unwrap_or(0)
+}
+
+fn wait_for(what: &str, timeout: Duration, mut ready: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !ready() {
+        assert!(start.elapsed() < timeout, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Every file of a folder, by name, with its bytes.
+fn snapshot(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut files = BTreeMap::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_file() {
+            files.insert(path.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&path).unwrap());
+        } else if path.is_dir() {
+            for (name, bytes) in snapshot(&path) {
+                files.insert(format!("{}/{name}", path.file_name().unwrap().to_string_lossy()), bytes);
+            }
+        }
+    }
+    files
+}
+
+/// A long GAIL training on Hopper at 200 pairs per iteration, into `out`.
+fn long_training(out: &Path) -> Child {
+    spawn_quiet(&[
+        "train",
+        "--algo",
+        "gail",
+        "--batch",
+        "200",
+        "--iters",
+        "100000",
+        "--seed",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
+/// The iteration a checkpoint file is at.
+fn checkpoint_iteration(path: &Path) -> usize {
+    zoo::checkpoint::Checkpoint::load(path).unwrap().meta("iteration").unwrap().parse().unwrap()
+}
+
+#[test]
+fn a_second_trainer_on_a_folder_in_use_is_refused_at_once_and_changes_nothing() {
+    let root = common::fresh_dir("safety", "busy");
+    let cell = root.join("hopper/gail-s0");
+    let mut first = long_training(&cell);
+    wait_for("the first trainer's rows", Duration::from_secs(60), || metric_rows(&cell) >= 2);
+    // Frozen, the holder writes nothing while the others try.
+    signal(first.id(), libc::SIGSTOP);
+    let before = snapshot(&cell);
+    for resume in [true, false] {
+        let mut args =
+            vec!["train", "--algo", "gail", "--batch", "200", "--iters", "100000", "--out", cell.to_str().unwrap()];
+        if resume {
+            args.push("--resume");
+        }
+        let start = Instant::now();
+        let out = zoo_cmd(&args).output().unwrap();
+        let took = start.elapsed();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(zoo::run::EXIT_BUSY as i32), "{stderr}");
+        assert!(took < Duration::from_secs(1), "refused after {took:?}");
+        assert!(stderr.contains(&format!("pid {}", first.id())) && stderr.contains("in use"), "{stderr}");
+        assert_eq!(snapshot(&cell), before, "a refused trainer changed the folder");
+    }
+    // A grid whose cell is in use reports it busy, not failed, and leaves it alone.
+    let out = zoo_cmd(&[
+        "experiment",
+        "--tasks",
+        "hopper",
+        "--algos",
+        "gail",
+        "--seeds",
+        "1",
+        "--budget",
+        "100000000",
+        "--episodes",
+        "1",
+        "--out",
+        root.to_str().unwrap(),
+    ])
+    .output()
+    .unwrap();
+    let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert_eq!(out.status.code(), Some(zoo::run::EXIT_BUSY as i32), "{stdout}{stderr}");
+    assert!(stdout.contains("busy") && !stdout.contains("FAILED"), "{stdout}");
+    assert_eq!(snapshot(&cell), before, "the grid changed a cell in use");
+    signal(first.id(), libc::SIGCONT);
+    signal(first.id(), libc::SIGKILL);
+    first.wait().unwrap();
+}
+
+/// SIGTERM mid-run: the trainer ends the iteration it is in, checkpoints it, exits 143, and a
+/// resume ends bit-identical to a run never stopped.
+#[test]
+fn sigterm_stops_a_training_at_its_checkpoint_and_it_resumes_bit_identical() {
+    let stopped = common::fresh_dir("safety", "stopped");
+    let mut child = long_training(&stopped);
+    wait_for("rows", Duration::from_secs(60), || metric_rows(&stopped) >= 3);
+    signal(child.id(), libc::SIGTERM);
+    let status = child.wait().unwrap();
+    let mut stderr = String::new();
+    child.stderr.take().unwrap().read_to_string(&mut stderr).unwrap();
+    assert_eq!(status.code(), Some(128 + libc::SIGTERM), "{stderr}");
+    assert!(stderr.contains("stopped by SIGTERM"), "{stderr}");
+    let at = metric_rows(&stopped);
+    assert_eq!(checkpoint_iteration(&zoo::run::last_path(&stopped)), at, "the checkpoint is at the last row");
+
+    let end = (at + 3).to_string();
+    let resumed = zoo_cmd(&[
+        "train",
+        "--algo",
+        "gail",
+        "--batch",
+        "200",
+        "--iters",
+        &end,
+        "--out",
+        stopped.to_str().unwrap(),
+        "--resume",
+    ])
+    .output()
+    .unwrap();
+    assert!(resumed.status.success(), "{}", String::from_utf8_lossy(&resumed.stderr));
+    let straight = common::fresh_dir("safety", "straight");
+    let out = zoo_cmd(&[
+        "train",
+        "--algo",
+        "gail",
+        "--batch",
+        "200",
+        "--iters",
+        &end,
+        "--seed",
+        "3",
+        "--out",
+        straight.to_str().unwrap(),
+    ])
+    .output()
+    .unwrap();
+    assert!(out.status.success());
+    let (a, b) = (
+        zoo::checkpoint::Checkpoint::load(&zoo::run::last_path(&straight)).unwrap(),
+        zoo::checkpoint::Checkpoint::load(&zoo::run::last_path(&stopped)).unwrap(),
+    );
+    for (name, t) in &a.tensors {
+        assert!(t == &b.tensors[name], "{name} differs after the stop and resume");
+    }
+    let rows = |d: &PathBuf| -> Vec<String> {
+        let text = std::fs::read_to_string(d.join("metrics.csv")).unwrap();
+        text.lines()
+            .map(|l| l.split(',').enumerate().filter(|(i, _)| *i != 2).map(|(_, v)| v).collect::<Vec<_>>().join(","))
+            .collect()
+    };
+    assert_eq!(rows(&straight), rows(&stopped), "rows lost or repeated");
+    assert_eq!(rows(&stopped).len(), at + 4);
+}
+
+/// The `zoo train` children of a process, by their parent pid.
+fn children_of(pid: u32) -> Vec<u32> {
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|p| {
+            std::fs::read_to_string(format!("/proc/{p}/stat"))
+                .ok()
+                .and_then(|s| s.rsplit(')').next()?.split_whitespace().nth(1)?.parse::<u32>().ok())
+                == Some(pid)
+        })
+        .collect()
+}
+
+fn long_grid(root: &Path) -> Child {
+    spawn_quiet(&[
+        "experiment",
+        "--tasks",
+        "hopper",
+        "--algos",
+        "gail",
+        "--seeds",
+        "1",
+        "--budget",
+        "100000000",
+        "--episodes",
+        "1",
+        "--out",
+        root.to_str().unwrap(),
+    ])
+}
+
+#[test]
+fn sigterm_to_a_grid_stops_its_cells_resumably_and_a_killed_grid_leaves_no_cell_running() {
+    for sig in [libc::SIGTERM, libc::SIGKILL] {
+        let root = common::fresh_dir("safety", &format!("grid-{sig}"));
+        let cell = root.join("hopper/gail-s0");
+        let mut grid = long_grid(&root);
+        wait_for("the cell's rows", Duration::from_secs(120), || metric_rows(&cell) >= 2);
+        let cells = children_of(grid.id());
+        assert_eq!(cells.len(), 1, "one zoo train per running cell: {cells:?}");
+        signal(grid.id(), sig);
+        let status = grid.wait().unwrap();
+        wait_for("the cell to end", Duration::from_secs(10), || !alive(cells[0]));
+        if sig == libc::SIGTERM {
+            assert_eq!(status.code(), Some(128 + libc::SIGTERM));
+            let mut stderr = String::new();
+            let _ = grid.stderr.take().unwrap().read_to_string(&mut stderr);
+            assert!(stderr.contains("stopped by SIGTERM") && stderr.contains("resume"), "{stderr}");
+        }
+        // Stopped cleanly either way (the killed grid's cell got SIGTERM from the kernel): its
+        // checkpoint is at its last row, and it has not been evaluated as done.
+        assert_eq!(checkpoint_iteration(&zoo::run::last_path(&cell)), metric_rows(&cell));
+        assert!(!cell.join("eval.json").exists());
+    }
+}
+
+/// Starts `zoo serve` on a free loopback port; returns the child and its address.
+fn start_serve(dir: &Path) -> (Child, String) {
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let addr = format!("127.0.0.1:{port}");
+    let mut child = zoo_cmd(&["serve", "--checkpoints", dir.to_str().unwrap(), "--addr", &addr])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut stdout = child.stdout.take().unwrap();
+    let mut seen = String::new();
+    let mut buf = [0u8; 256];
+    while !seen.contains("listening on") {
+        let n = stdout.read(&mut buf).unwrap();
+        assert!(n > 0, "zoo serve ended early: {seen}");
+        seen.push_str(&String::from_utf8_lossy(&buf[..n]));
+    }
+    // Keep reading what it prints, as a terminal would.
+    std::thread::spawn(move || std::io::copy(&mut stdout, &mut std::io::sink()));
+    (child, addr)
+}
+
+#[test]
+fn sigterm_to_serve_under_load_answers_the_requests_in_flight_then_exits_0() {
+    let dir = common::fresh_dir("safety", "serve");
+    std::fs::create_dir_all(&dir).unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    std::fs::copy(root.join("checkpoints/experts/hopper.safetensors"), dir.join("hopper-expert.safetensors")).unwrap();
+    let (mut server, addr) = start_serve(&dir);
+    let body = serde_json::json!({"model": "hopper-expert", "obs": vec![vec![0.1; 11]; 64]}).to_string();
+    let request = |body: &str| {
+        format!(
+            "POST /act HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+            body.len()
+        )
+    };
+    // Requests in flight: headers and half the body sent, the rest after the signal.
+    let mut in_flight: Vec<std::net::TcpStream> = (0..4)
+        .map(|_| {
+            let mut s = std::net::TcpStream::connect(&addr).unwrap();
+            let r = request(&body);
+            s.write_all(&r.as_bytes()[..r.len() - body.len() / 2]).unwrap();
+            s
+        })
+        .collect();
+    // Load beside them: clients that keep asking until the server goes away.
+    let stop_load = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let load: Vec<_> = (0..3)
+        .map(|_| {
+            let (addr, body, stop) = (addr.clone(), body.clone(), stop_load.clone());
+            let r = request(&body);
+            std::thread::spawn(move || {
+                let mut answered = 0;
+                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    let Ok(mut s) = std::net::TcpStream::connect(&addr) else { break };
+                    if s.write_all(r.as_bytes()).is_err() {
+                        continue;
+                    }
+                    let mut reply = String::new();
+                    if s.read_to_string(&mut reply).is_ok() && reply.starts_with("HTTP/1.1 200") {
+                        answered += 1;
+                    }
+                }
+                answered
+            })
+        })
+        .collect();
+    std::thread::sleep(Duration::from_millis(300));
+    signal(server.id(), libc::SIGTERM);
+    std::thread::sleep(Duration::from_millis(200));
+    for s in &mut in_flight {
+        let r = request(&body);
+        s.write_all(&r.as_bytes()[r.len() - body.len() / 2..]).unwrap();
+        let mut reply = String::new();
+        s.read_to_string(&mut reply).unwrap();
+        assert!(reply.starts_with("HTTP/1.1 200"), "an in-flight request was dropped: {reply:?}");
+        let json: serde_json::Value = serde_json::from_str(reply.split("\r\n\r\n").nth(1).unwrap()).unwrap();
+        assert_eq!(json["actions"].as_array().unwrap().len(), 64);
+    }
+    let start = Instant::now();
+    loop {
+        if let Some(status) = server.try_wait().unwrap() {
+            assert_eq!(status.code(), Some(0));
+            break;
+        }
+        assert!(start.elapsed() < zoo::server::DRAIN_TIMEOUT + Duration::from_secs(2), "zoo serve did not exit");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    stop_load.store(true, std::sync::atomic::Ordering::Relaxed);
+    let answered: usize = load.into_iter().map(|h| h.join().unwrap()).sum();
+    assert!(answered > 0, "the load got answers before the stop");
+    assert!(std::net::TcpStream::connect(&addr).is_err(), "the server stopped listening");
+}
