@@ -5,14 +5,14 @@
 //! Schedulers (Slurm, Kubernetes, systemd) stop a job with SIGTERM and a grace period before
 //! SIGKILL. The first SIGTERM or SIGINT only asks the trainer to stop: it finishes the
 //! iteration it is in, writes its checkpoint and metrics, and exits with 128 + the signal's
-//! number, so that nothing mistakes the run for a finished one. A second signal ends the
-//! process at once.
+//! number, so that nothing mistakes the run for a finished one. A second signal, a second or
+//! more after the first, ends the process at once.
 
 use std::fs::File;
 use std::io::{Read, Seek, Write};
 use std::os::fd::AsRawFd;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicI32, Ordering};
+use std::sync::atomic::{AtomicI32, AtomicU64, Ordering};
 
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -93,11 +93,26 @@ impl RunLock {
 
 /// The signal that asked this process to stop (0: none yet).
 static STOP: AtomicI32 = AtomicI32::new(0);
+/// When it came, in milliseconds of the monotonic clock.
+static STOP_AT_MS: AtomicU64 = AtomicU64::new(0);
+
+/// A signal within this long of the first is the same request, delivered twice: Slurm signals
+/// every process of a job, and a grid passes the signal on to its runs as well.
+const SAME_REQUEST_MS: u64 = 1000;
+
+fn monotonic_ms() -> u64 {
+    // SAFETY: clock_gettime is async-signal-safe and writes only the struct it is given.
+    let mut t: libc::timespec = unsafe { std::mem::zeroed() };
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut t) };
+    t.tv_sec as u64 * 1000 + t.tv_nsec as u64 / 1_000_000
+}
 
 extern "C" fn on_stop_signal(signal: libc::c_int) {
-    // The second signal ends the process as the default action would (async-signal-safe calls
-    // only).
-    if STOP.swap(signal, Ordering::SeqCst) != 0 {
+    let now = monotonic_ms();
+    if STOP.compare_exchange(0, signal, Ordering::SeqCst, Ordering::SeqCst).is_ok() {
+        STOP_AT_MS.store(now, Ordering::SeqCst);
+    } else if now.saturating_sub(STOP_AT_MS.load(Ordering::SeqCst)) >= SAME_REQUEST_MS {
+        // A second request ends the process as the default action would.
         // SAFETY: signal and raise are async-signal-safe.
         unsafe {
             libc::signal(signal, libc::SIG_DFL);

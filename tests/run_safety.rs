@@ -198,6 +198,36 @@ fn sigterm_stops_a_training_at_its_checkpoint_and_it_resumes_bit_identical() {
     assert_eq!(rows(&stopped).len(), at + 4);
 }
 
+/// Two SIGTERMs a few milliseconds apart (a scheduler signalling every process of a job, and a
+/// grid passing it on) are one request: the run still stops cleanly. A second signal a second
+/// later ends it at once, in the middle of a long iteration.
+#[test]
+fn a_repeated_signal_is_one_request_and_a_later_second_one_stops_at_once() {
+    use std::os::unix::process::ExitStatusExt;
+    let twice = common::fresh_dir("safety", "twice");
+    let mut child = long_training(&twice);
+    wait_for("rows", Duration::from_secs(60), || metric_rows(&twice) >= 2);
+    signal(child.id(), libc::SIGTERM);
+    std::thread::sleep(Duration::from_millis(10));
+    signal(child.id(), libc::SIGTERM);
+    assert_eq!(child.wait().unwrap().code(), Some(128 + libc::SIGTERM));
+    assert_eq!(checkpoint_iteration(&zoo::run::last_path(&twice)), metric_rows(&twice));
+
+    // 50 000 pairs per iteration: several seconds each.
+    let slow = common::fresh_dir("safety", "slow");
+    let mut child =
+        spawn_quiet(&["train", "--algo", "gail", "--batch", "50000", "--iters", "5", "--out", slow.to_str().unwrap()]);
+    wait_for("the run to start", Duration::from_secs(60), || slow.join("metrics.csv").exists());
+    signal(child.id(), libc::SIGTERM);
+    std::thread::sleep(Duration::from_millis(1100));
+    let start = Instant::now();
+    signal(child.id(), libc::SIGTERM);
+    let status = child.wait().unwrap();
+    assert_eq!(status.signal(), Some(libc::SIGTERM), "{status:?}");
+    assert!(start.elapsed() < Duration::from_millis(500), "took {:?}", start.elapsed());
+    assert_eq!(metric_rows(&slow), 0, "it stopped inside the first iteration");
+}
+
 /// The `zoo train` children of a process, by their parent pid.
 fn children_of(pid: u32) -> Vec<u32> {
     std::fs::read_dir("/proc")
