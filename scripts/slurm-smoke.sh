@@ -99,7 +99,7 @@ echo "== submitting the array of $cells cells"
 job=$(sbatch --parsable "$work/array.sh")
 cell0="$work/results/hopper/gail-s0"
 for _ in $(seq 600); do
-  rows=$(($(wc -l <"$cell0/metrics.csv" 2>/dev/null || echo 1) - 1))
+  rows=$(($(wc -l 2>/dev/null <"$cell0/metrics.csv" || echo 1) - 1))
   [ "$rows" -ge 20 ] && break
   sleep 0.2
 done

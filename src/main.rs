@@ -441,7 +441,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let preset = zoo::preset::preset(spec.id);
             if args.algo == Algo::Bc {
                 let out = args.out.unwrap_or_else(|| run_dir(spec.name, "bc", args.seed));
-                let last = zoo::imitation::bc::train_bc(task, &demos, &preset, args.seed, &out)?;
+                let last = zoo::imitation::bc::train_bc(task, &demos, preset.imitation_config(Algo::Bgail).agent, args.seed, &out)?;
                 println!("behaviour-cloning checkpoint: {}", last.display());
                 return Ok(ExitCode::SUCCESS);
             }
@@ -540,7 +540,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 workers: args.workers,
                 progress: true,
             };
-            let last = zoo::rl::expert::train_expert(task, &preset.expert, &opts)?;
+            let last = zoo::rl::expert::train_expert(task, &preset.expert.expert_config(), &opts)?;
             println!("expert checkpoint: {}", last.display());
             Ok(ExitCode::SUCCESS)
         }

@@ -6,6 +6,7 @@ use serde::Deserialize;
 use crate::imitation::discriminator::{DiscConfig, Likelihood};
 use crate::imitation::trainer::{Algo, ImitationConfig};
 use crate::nn::StdFloor;
+use crate::rl::expert::ExpertConfig;
 use crate::rl::{AgentConfig, TrpoConfig};
 
 /// Training an expert by TRPO on the true reward (`zoo expert`).
@@ -32,6 +33,17 @@ pub struct ExpertPreset {
 }
 
 impl ExpertPreset {
+    /// The expert trainer's configuration (`zoo expert`).
+    pub fn expert_config(&self) -> ExpertConfig {
+        ExpertConfig {
+            agent: self.agent_config(),
+            total_steps: self.total_steps,
+            batch: self.batch,
+            n_envs: self.n_envs,
+            checkpoint_every: self.checkpoint_every,
+        }
+    }
+
     pub fn agent_config(&self) -> AgentConfig {
         AgentConfig {
             policy_hidden: self.policy_hidden.clone(),

@@ -9,13 +9,19 @@ use anyhow::{Result, anyhow};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::report::{ALGOS, TaskResults, title};
-
 const PANEL: (u32, u32) = (560, 420);
 const COLORS: [RGBColor; 3] = [RGBColor(120, 120, 120), RGBColor(31, 119, 180), RGBColor(214, 39, 40)];
 
 /// (env steps, mean, std) along a curve.
 pub type Band = Vec<(f64, f64, f64)>;
+
+/// One task's panel: its title, the expert's return, and a band per algorithm.
+pub struct Panel {
+    pub title: String,
+    pub expert: Option<f64>,
+    /// (legend label, colour index, band), drawn in this order.
+    pub series: Vec<(&'static str, usize, Band)>,
+}
 
 /// Mean and std over seeds at each env step count where any seed has a checkpoint; all seeds
 /// of one algorithm share a cadence, so the steps line up.
@@ -36,7 +42,7 @@ pub fn mean_band(curves: &[&[(f64, f64)]]) -> Band {
         .collect()
 }
 
-pub fn learning_curves(results: &[TaskResults], png: &Path, svg: &Path) -> Result<()> {
+pub fn learning_curves(results: &[Panel], png: &Path, svg: &Path) -> Result<()> {
     static FONT: Once = Once::new();
     // plotters draws text with the fonts registered here, so no system font is needed.
     FONT.call_once(|| {
@@ -49,28 +55,18 @@ pub fn learning_curves(results: &[TaskResults], png: &Path, svg: &Path) -> Resul
     draw(SVGBackend::new(svg, size).into_drawing_area(), results).map_err(|e| anyhow!("drawing {}: {e}", svg.display()))
 }
 
-fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, results: &[TaskResults]) -> Result<(), String> {
+fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, panels: &[Panel]) -> Result<(), String> {
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(err)?;
-    for (area, t) in root.split_evenly((1, results.len())).iter().zip(results) {
-        // (algorithm's index, its band)
-        let bands: Vec<(usize, Band)> = ALGOS
-            .iter()
-            .enumerate()
-            .map(|(i, algo)| {
-                let runs = t.runs_of(algo);
-                let curves: Vec<&[(f64, f64)]> = runs.iter().map(|r| r.curve.as_slice()).collect();
-                (i, mean_band(&curves))
-            })
-            .filter(|(_, b)| !b.is_empty())
-            .collect();
-        let expert = t.expert.as_ref().map(|e| e.mean);
-        let points = bands.iter().flat_map(|(_, b)| b.iter());
+    for (area, t) in root.split_evenly((1, panels.len())).iter().zip(panels) {
+        let bands: Vec<&(&'static str, usize, Band)> = t.series.iter().filter(|(_, _, b)| !b.is_empty()).collect();
+        let expert = t.expert;
+        let points = bands.iter().flat_map(|(_, _, b)| b.iter());
         let x_max = points.clone().map(|p| p.0 / 1e6).fold(0.1, f64::max);
         let y_max = points.clone().map(|p| p.1 + p.2).chain(expert).fold(1.0, f64::max) * 1.08;
         let y_min = points.map(|p| p.1 - p.2).fold(0.0, f64::min);
         let mut chart = ChartBuilder::on(area)
-            .caption(title(t.task), ("sans-serif", 20))
+            .caption(&t.title, ("sans-serif", 20))
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(64)
@@ -85,8 +81,8 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, results: &[TaskResults
             .label_style(("sans-serif", 13))
             .draw()
             .map_err(err)?;
-        for (i, band) in &bands {
-            let color = COLORS[*i];
+        for (label, i, band) in bands {
+            let color = COLORS[*i % COLORS.len()];
             let outline: Vec<(f64, f64)> = band
                 .iter()
                 .map(|p| (p.0 / 1e6, p.1 + p.2))
@@ -96,7 +92,7 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, results: &[TaskResults
             chart
                 .draw_series(LineSeries::new(band.iter().map(|p| (p.0 / 1e6, p.1)), color.stroke_width(2)))
                 .map_err(err)?
-                .label(ALGOS[*i])
+                .label(*label)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
         }
         if let Some(e) = expert {

@@ -151,6 +151,26 @@ fn fmt_steps(steps: f64) -> String {
 }
 
 /// A task as Table 1 and the plots name it: its id and (obs dim, act dim).
+/// Figure 2's panels: per task, each algorithm's mean deterministic return over its seeds.
+fn panels(results: &[TaskResults]) -> Vec<super::plot::Panel> {
+    results
+        .iter()
+        .map(|t| super::plot::Panel {
+            title: title(t.task),
+            expert: expert_mean(t),
+            series: ALGOS
+                .iter()
+                .enumerate()
+                .map(|(i, algo)| {
+                    let runs = t.runs_of(algo);
+                    let curves: Vec<&[(f64, f64)]> = runs.iter().map(|r| r.curve.as_slice()).collect();
+                    (*algo, i, super::plot::mean_band(&curves))
+                })
+                .collect(),
+        })
+        .collect()
+}
+
 pub fn title(task: &dyn Task) -> String {
     let s = task.spec();
     format!("{} ({}, {})", s.id, s.obs_dim, s.act_dim)
@@ -285,7 +305,7 @@ pub fn write_report(root: &Path, out: &Path) -> Result<Vec<PathBuf>> {
     let report = out.join("report.md");
     write_atomic(&report, md.as_bytes()).with_context(|| format!("writing {}", report.display()))?;
     let (png, svg) = (out.join("curves.png"), out.join("curves.svg"));
-    super::plot::learning_curves(&results, &png, &svg)?;
+    super::plot::learning_curves(&panels(&results), &png, &svg)?;
     Ok(vec![report, png, svg])
 }
 

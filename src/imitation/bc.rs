@@ -13,7 +13,7 @@ use super::demos::Demonstrations;
 use crate::checkpoint::Checkpoint;
 use crate::envs::Task;
 use crate::nn::{Params, matrix};
-use crate::preset::Preset;
+use crate::rl::AgentConfig;
 use crate::rl::Agent;
 
 /// Epochs of minibatch Adam on the mean-squared error of the policy mean.
@@ -24,14 +24,13 @@ const LR: f64 = 1e-3;
 pub fn train_bc(
     task: &'static dyn Task,
     demos: &Demonstrations,
-    preset: &Preset,
+    config: AgentConfig,
     seed: u64,
     out: &Path,
 ) -> Result<PathBuf> {
     let spec = task.spec();
     anyhow::ensure!(demos.env == spec.id, "the demonstrations are of {}, not {}", demos.env, spec.id);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let config = preset.imitation_config(super::trainer::Algo::Bgail).agent;
     let mut agent = Agent::new(spec.obs_dim, spec.act_dim, config, DType::F32, &mut rng)?;
     agent.obs_norm.update(&demos.obs);
     let n = demos.len();

@@ -9,13 +9,23 @@ use candle_core::DType;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::{Agent, Sampler};
+use super::{Agent, AgentConfig, Sampler};
 use crate::checkpoint::Checkpoint;
 use crate::envs::Task;
-use crate::preset::ExpertPreset;
 use crate::run::{RunError, RunLock, checkpoint_path, last_path, progress_bar, stop_requested, truncate_metrics};
 
 pub const METRICS_HEADER: &str = "iteration,env_steps,wall_s,mean_return,episodes,mean_kl,entropy,value_loss";
+
+/// What an expert's training needs of its task's preset.
+#[derive(Debug, Clone)]
+pub struct ExpertConfig {
+    pub agent: AgentConfig,
+    pub total_steps: usize,
+    /// Env steps per iteration.
+    pub batch: usize,
+    pub n_envs: usize,
+    pub checkpoint_every: usize,
+}
 
 pub struct ExpertOptions {
     pub seed: u64,
@@ -49,7 +59,7 @@ fn save(
     Ok(())
 }
 
-pub fn train_expert(task: &'static dyn Task, preset: &ExpertPreset, opts: &ExpertOptions) -> Result<PathBuf> {
+pub fn train_expert(task: &'static dyn Task, config: &ExpertConfig, opts: &ExpertOptions) -> Result<PathBuf> {
     let spec = task.spec();
     std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
     let _lock = RunLock::acquire(&opts.out)?;
@@ -65,22 +75,22 @@ pub fn train_expert(task: &'static dyn Task, preset: &ExpertPreset, opts: &Exper
         rng.set_word_pos(ckpt.meta("rng_word_pos").unwrap_or("0").parse::<u128>()?);
         (agent, num("iteration")? as usize, num("env_steps")? as usize, num("wall_s")?)
     } else {
-        let agent = Agent::new(spec.obs_dim, spec.act_dim, preset.agent_config(), DType::F32, &mut rng)?;
+        let agent = Agent::new(spec.obs_dim, spec.act_dim, config.agent.clone(), DType::F32, &mut rng)?;
         std::fs::write(&metrics_path, format!("{METRICS_HEADER}\n"))?;
         (agent, 0, 0, 0.0)
     };
     if opts.resume {
         truncate_metrics(&metrics_path, iteration, METRICS_HEADER)?;
     }
-    let total = opts.total_steps.unwrap_or(preset.total_steps);
+    let total = opts.total_steps.unwrap_or(config.total_steps);
     // Episodes restart on resume; a fresh seed per start keeps them from repeating.
     let mut sampler =
-        Sampler::new(task, preset.n_envs, opts.workers, opts.seed.wrapping_mul(7919).wrapping_add(iteration as u64))?;
+        Sampler::new(task, config.n_envs, opts.workers, opts.seed.wrapping_mul(7919).wrapping_add(iteration as u64))?;
     let mut metrics = std::fs::OpenOptions::new().append(true).open(&metrics_path)?;
-    let bar = progress_bar(opts.progress, total.div_ceil(preset.batch) as u64, iteration as u64);
+    let bar = progress_bar(opts.progress, total.div_ceil(config.batch) as u64, iteration as u64);
     let start = Instant::now();
     while env_steps < total {
-        let rollout = sampler.collect(&agent.policy_weights()?, &agent.obs_norm, preset.batch)?;
+        let rollout = sampler.collect(&agent.policy_weights()?, &agent.obs_norm, config.batch)?;
         let stats = agent.update(&rollout, &rollout.rewards, &mut rng)?;
         iteration += 1;
         env_steps += rollout.len();
@@ -97,7 +107,7 @@ pub fn train_expert(task: &'static dyn Task, preset: &ExpertPreset, opts: &Exper
         bar.set_message(format!("return {mean_return:.1}"));
         bar.inc(1);
         let stop = stop_requested();
-        if iteration % preset.checkpoint_every == 0 || env_steps >= total || stop.is_some() {
+        if iteration % config.checkpoint_every == 0 || env_steps >= total || stop.is_some() {
             metrics.flush()?;
             save(&agent, task, opts, iteration, env_steps, wall, &rng)?;
         }
