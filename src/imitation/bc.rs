@@ -13,8 +13,8 @@ use super::demos::Demonstrations;
 use crate::checkpoint::Checkpoint;
 use crate::envs::Task;
 use crate::nn::{Params, matrix};
-use crate::rl::AgentConfig;
 use crate::rl::Agent;
+use crate::rl::AgentConfig;
 
 /// Epochs of minibatch Adam on the mean-squared error of the policy mean.
 pub const EPOCHS: usize = 200;

@@ -1,0 +1,88 @@
+//! `zoo experiment`: a resumable grid of tasks × algorithms × seeds.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::Args;
+
+use super::shipped;
+use zoo::envs;
+use zoo::imitation::trainer::Algo;
+
+#[derive(Args)]
+pub struct ExperimentArgs {
+    /// Tasks, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "hopper,walker2d,halfcheetah")]
+    tasks: Vec<String>,
+    /// Algorithms, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "gail-vanilla,gail,bgail")]
+    algos: Vec<Algo>,
+    /// Seeds 0..N.
+    #[arg(long, default_value_t = 3)]
+    seeds: u64,
+    /// Env steps per run.
+    #[arg(long, default_value_t = 1_500_000)]
+    budget: usize,
+    /// Trajectories of each run's final evaluation.
+    #[arg(long, default_value_t = 50)]
+    episodes: usize,
+    /// Results folder: one subfolder per run, <task>/<algo>-s<seed>.
+    #[arg(long, default_value = "results")]
+    out: PathBuf,
+    /// The experts each task's return is compared with (<task>.safetensors; default: the
+    /// shipped ones).
+    #[arg(long)]
+    experts: Option<PathBuf>,
+    /// Runs at a time (default: one per core; each run uses one env worker).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Run only grid cell I (0-based, tasks × algorithms × seeds in that order), as a cluster
+    /// job array does: `--index $SLURM_ARRAY_TASK_ID`.
+    #[arg(long)]
+    index: Option<usize>,
+    /// List the cells, their indices and states, and run nothing.
+    #[arg(long)]
+    list: bool,
+}
+
+pub fn run(args: ExperimentArgs) -> Result<ExitCode> {
+    use zoo::experiment::{Grid, Runner, cell_state};
+    let tasks = args.tasks.iter().map(|t| envs::task_by_name(t)).collect::<Result<Vec<_>, _>>()?;
+    let grid = Grid::new(tasks, args.algos, (0..args.seeds).collect())?;
+    let mut cells = grid.cells();
+    if args.list {
+        for (i, cell) in cells.iter().enumerate() {
+            let iterations = cell.iterations(args.budget);
+            let state = cell_state(&cell.dir(&args.out), iterations);
+            println!("{i:>4}  {:<28} {iterations:>6} iters  {state}", cell.label());
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    if let Some(i) = args.index {
+        anyhow::ensure!(
+            i < cells.len(),
+            "--index {i} is outside the grid's {} cells (0..{})",
+            cells.len(),
+            cells.len()
+        );
+        cells = vec![cells[i]];
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let runner = Runner {
+        zoo: std::env::current_exe().context("locating the zoo binary")?,
+        root: args.out.clone(),
+        budget: args.budget,
+        episodes: args.episodes,
+        experts: args.experts.unwrap_or_else(|| shipped("checkpoints/experts")),
+        verbose: true,
+    };
+    runner.run(&cells, args.jobs.unwrap_or(cores))?;
+    println!(
+        "{} runs in {}; `zoo report --results {}` summarises them",
+        cells.len(),
+        args.out.display(),
+        args.out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
