@@ -137,18 +137,13 @@ pub fn evaluate(
     Ok(EvalResult::from_episodes(task.spec().id, returns, lengths))
 }
 
-/// The task and policy of a checkpoint (an expert's or an imitator's).
+/// The task and policy of a checkpoint (an expert's or an imitator's), loaded by
+/// [`crate::model::LoadedModel`].
 pub fn load_policy(
     path: &std::path::Path,
 ) -> anyhow::Result<(&'static dyn Task, PolicyActor, crate::checkpoint::Checkpoint)> {
-    let ckpt = crate::checkpoint::Checkpoint::load(path)?;
-    let shown = path.display().to_string();
-    let env = ckpt.meta("env").ok_or_else(|| anyhow::anyhow!("{shown}: no env in its metadata"))?;
-    let task = crate::envs::task_by_name(env)?;
-    let spec = task.spec();
-    let agent = crate::rl::Agent::read_from(&ckpt, spec.obs_dim, spec.act_dim, candle_core::DType::F64, &shown)?;
-    let actor = PolicyActor { policy: agent.policy_weights()?, norm: agent.obs_norm };
-    Ok((task, actor, ckpt))
+    let m = crate::model::LoadedModel::load(path)?;
+    Ok((m.task, m.actor, m.checkpoint))
 }
 
 /// The run Table 1 reports: the median by mean return (the 3rd best of 5; of an even count, the

@@ -10,6 +10,7 @@ pub mod envs;
 pub mod eval;
 pub mod experiment;
 pub mod imitation;
+pub mod model;
 pub mod nn;
 pub mod preset;
 pub mod rl;

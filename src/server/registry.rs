@@ -9,14 +9,13 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, RwLock};
 use std::time::SystemTime;
 
-use candle_core::DType;
 use serde::Serialize;
 
 use crate::checkpoint::Checkpoint;
 use crate::envs::TaskSpec;
 use crate::eval::PolicyActor;
 use crate::imitation::discriminator::Discriminator;
-use crate::rl::Agent;
+use crate::model::LoadedModel;
 
 /// One servable checkpoint: its policy and, for GAIL/BGAIL checkpoints, its particles.
 pub struct ServedModel {
@@ -85,18 +84,9 @@ fn load(name: &str, path: &Path) -> anyhow::Result<Option<ServedModel>> {
         Err(crate::checkpoint::CheckpointError::NotZoo { .. }) => return Ok(None),
         Err(e) => return Err(e.into()),
     };
-    let shown = path.display().to_string();
-    let env = ckpt.meta("env").ok_or_else(|| anyhow::anyhow!("{shown}: no env"))?;
-    let task = crate::envs::task_by_name(env)?;
+    let LoadedModel { task, actor, disc, checkpoint: ckpt } =
+        LoadedModel::from_checkpoint(ckpt, &path.display().to_string())?;
     let spec = task.spec();
-    let agent = Agent::read_from(&ckpt, spec.obs_dim, spec.act_dim, DType::F64, &shown)?;
-    let disc = match ckpt.meta("config") {
-        Some(config) => {
-            let config: crate::imitation::trainer::ImitationConfig = serde_json::from_str(config)?;
-            Some(Discriminator::read_from(&ckpt, &shown, config.disc, (spec.obs_dim, spec.act_dim), DType::F64, false)?)
-        }
-        None => None,
-    };
     let env_model = crate::envs::MujocoEnv::new(task)?;
     let num = |k: &str| ckpt.meta(k).and_then(|v| v.parse::<f64>().ok());
     let info = ModelInfo {
@@ -111,7 +101,7 @@ fn load(name: &str, path: &Path) -> anyhow::Result<Option<ServedModel>> {
     Ok(Some(ServedModel {
         info,
         spec,
-        actor: PolicyActor { policy: agent.policy_weights()?, norm: agent.obs_norm },
+        actor,
         disc,
         action_low: env_model.action_low().to_vec(),
         action_high: env_model.action_high().to_vec(),
