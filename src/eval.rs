@@ -137,15 +137,6 @@ pub fn evaluate(
     Ok(EvalResult::from_episodes(task.spec().id, returns, lengths))
 }
 
-/// The task and policy of a checkpoint (an expert's or an imitator's), loaded by
-/// [`crate::model::LoadedModel`].
-pub fn load_policy(
-    path: &std::path::Path,
-) -> anyhow::Result<(&'static dyn Task, PolicyActor, crate::checkpoint::Checkpoint)> {
-    let m = crate::model::LoadedModel::load(path)?;
-    Ok((m.task, m.actor, m.checkpoint))
-}
-
 /// The run Table 1 reports: the median by mean return (the 3rd best of 5; of an even count, the
 /// better of the two middle runs). Returns its rank (1 = best), label and result.
 pub fn median_run(rows: &[(String, EvalResult)]) -> (usize, String, EvalResult) {

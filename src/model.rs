@@ -51,3 +51,9 @@ impl LoadedModel {
         Ok(Self { task, actor, disc, checkpoint })
     }
 }
+
+/// The task and policy of a checkpoint (an expert's or an imitator's).
+pub fn load_policy(path: &Path) -> Result<(&'static dyn Task, PolicyActor, Checkpoint)> {
+    let m = LoadedModel::load(path)?;
+    Ok((m.task, m.actor, m.checkpoint))
+}

@@ -134,7 +134,7 @@ impl zoo::eval::Actor for Topple {
 #[test]
 fn complete_only_demos_are_the_unfiltered_recording_without_its_falls() {
     use zoo::imitation::Demonstrations;
-    let (task, actor, _) = zoo::eval::load_policy(Path::new(&expert())).unwrap();
+    let (task, actor, _) = zoo::model::load_policy(Path::new(&expert())).unwrap();
     // The shipped Hopper expert falls in some episodes under its own noise.
     let all = Demonstrations::record(task, &actor, 8, 500, true, false).unwrap();
     let complete: Vec<usize> = (0..8).filter(|&j| all.episode_lengths[j] == 1000).collect();

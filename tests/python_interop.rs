@@ -11,7 +11,8 @@ use std::io::Write;
 use std::path::Path;
 use std::process::{Command, Stdio};
 
-use zoo::eval::{Actor, load_policy};
+use zoo::eval::Actor;
+use zoo::model::load_policy;
 
 /// The Python that `make test` named; a test that needs it fails if it cannot run it.
 fn python() -> String {

@@ -8,9 +8,10 @@ use std::time::Duration;
 use common::start_server as start;
 use serde_json::{Value, json};
 use zoo::envs::task_by_name;
-use zoo::eval::{Actor, evaluate, load_policy};
+use zoo::eval::{Actor, evaluate};
 use zoo::imitation::Demonstrations;
 use zoo::imitation::trainer::{Algo, Trainer};
+use zoo::model::load_policy;
 use zoo::server::client::{HttpActor, HttpClient};
 
 fn root() -> &'static Path {

@@ -28,7 +28,7 @@ pub struct DemosArgs {
 }
 
 pub fn run(args: DemosArgs) -> Result<ExitCode> {
-    let (task, actor, _) = zoo::eval::load_policy(&args.checkpoint)?;
+    let (task, actor, _) = zoo::model::load_policy(&args.checkpoint)?;
     let demos = Demonstrations::record(task, &actor, args.episodes, args.seed, args.stochastic, args.complete_only)?;
     let actions = if args.stochastic { "sampled actions" } else { "mean actions" };
     let sampling = if args.complete_only { format!("{actions}, complete episodes only") } else { actions.into() };

@@ -80,7 +80,7 @@ fn over_runs(args: EvalArgs) -> Result<ExitCode> {
     let mut rows = Vec::new();
     for dir in &args.runs {
         let path = dir.join("last.safetensors");
-        let (task, actor, _) = zoo::eval::load_policy(&path)?;
+        let (task, actor, _) = zoo::model::load_policy(&path)?;
         let r = zoo::eval::evaluate(task, &actor, args.episodes, args.seed, args.stochastic, args.workers)
             .map_err(anyhow::Error::msg)?;
         println!("{}: {:.2} ± {:.2} over {} episodes", dir.display(), r.mean, r.std, r.episodes);
@@ -108,7 +108,7 @@ fn over_runs(args: EvalArgs) -> Result<ExitCode> {
 
 fn one_file(args: EvalArgs) -> Result<ExitCode> {
     let checkpoint = args.checkpoint.expect("clap requires --checkpoint or --runs");
-    let (task, actor, _) = zoo::eval::load_policy(&checkpoint)?;
+    let (task, actor, _) = zoo::model::load_policy(&checkpoint)?;
     let r = zoo::eval::evaluate(task, &actor, args.episodes, args.seed, args.stochastic, args.workers)
         .map_err(anyhow::Error::msg)?;
     println!(
