@@ -8,7 +8,6 @@ use clap::Args;
 
 use super::{run_dir, shipped_demos};
 use zoo::envs;
-use zoo::imitation::Demonstrations;
 use zoo::imitation::discriminator::Likelihood;
 use zoo::imitation::trainer::{Algo, TrainOptions};
 
@@ -63,7 +62,7 @@ pub fn run(args: TrainArgs) -> Result<ExitCode> {
     let task = envs::task_by_name(&args.env)?;
     let spec = task.spec();
     let demos_path = args.demos.unwrap_or_else(|| shipped_demos(spec.name));
-    let mut demos = Demonstrations::load_for(&demos_path, spec.id)
+    let mut demos = zoo::imitation::recipe::load_or_rebuild(&demos_path, spec.id)
         .context("loading demonstrations (record some with `zoo demos`, or pass --demos)")?;
     if let Some(n) = args.trajectories {
         demos = demos.first_trajectories(n)?;

@@ -259,6 +259,9 @@ impl Runner {
         }
         for task in tasks {
             self.evaluate_expert(task)?;
+            // Demonstrations shipped as a recipe are rebuilt once, before any cell needs them.
+            let demos = self.experts.join(format!("{}-demos.safetensors", task.spec().name));
+            crate::imitation::recipe::rebuild_if_missing(&demos)?;
         }
         let queue = Mutex::new(cells.iter().enumerate().collect::<VecDeque<_>>());
         let (failures, busy, stopped) = (Mutex::new(Vec::new()), Mutex::new(Vec::new()), Mutex::new(0));

@@ -5,6 +5,7 @@ pub mod bc;
 pub mod demos;
 pub mod discriminator;
 pub mod npz;
+pub mod recipe;
 pub mod svgd;
 pub mod trainer;
 
