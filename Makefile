@@ -11,7 +11,8 @@ main: mujoco
 	cargo run --release -- train --env hopper --algo bgail --iters 300 --out checkpoints/runs/main
 	cargo run --release -- eval --checkpoint checkpoints/runs/main/last.safetensors --episodes 50
 
-# A Python with numpy and safetensors, for the test of the README's numpy recipe only.
+# A Python with numpy and safetensors, for the tests of the numpy recipe (docs/http.md) and of
+# Python clients against zoo serve.
 .venv-interop/bin/python:
 	python3 -m venv .venv-interop
 	.venv-interop/bin/pip install --quiet numpy safetensors

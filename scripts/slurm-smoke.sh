@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# A single-node Slurm on this Debian machine, and the README's job-array recipe run on it:
+# A single-node Slurm on this Debian machine, and the job-array recipe of docs/cli.md run on it:
 # a small grid is submitted as an array, one cell is cancelled mid-run (scancel: SIGTERM, then
 # SIGKILL after KillWait) and submitted again, and every cell must then match a straight run
 # of the same grid (metrics without the wall-clock column, and the 50-episode evaluation).

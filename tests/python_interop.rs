@@ -1,4 +1,4 @@
-//! Python against zoo: the README's numpy recipe gives the same actions as the library
+//! Python against zoo: the numpy recipe of docs/http.md gives the same actions as the library
 //! (tests/fixtures/act_numpy.py), and Python's `urllib` gets a readable 413 for an oversized body.
 //!
 //! These need a Python with numpy and safetensors, named by ZOO_PYTHON when the tests are

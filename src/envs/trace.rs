@@ -3,7 +3,7 @@
 //! A trace is made with Gymnasium's v5 env and `mujoco==3.17.0` (`tests/fixtures/make_traces.py`):
 //! `env.reset(seed=S)`, then its actions stepped one by one. Replaying sets the env to the
 //! trace's `qpos0`/`qvel0`, checks `obs0`, steps the same float64 actions and compares what each
-//! step returns. The format is part of the project's interface (see the README).
+//! step returns. The format is part of the project's interface (see docs/cli.md).
 
 use std::collections::BTreeMap;
 use std::path::Path;
