@@ -186,3 +186,32 @@ pub fn preset(env_id: &str) -> Preset {
     let (_, text) = PRESETS.iter().find(|(id, _)| *id == env_id).expect("every task has a preset");
     toml::from_str(text).unwrap_or_else(|e| panic!("models preset for {env_id} does not parse: {e}"))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The library's defaults are the BGAIL settings every task's preset holds.
+    #[test]
+    fn defaults_agree_with_the_presets() {
+        let (agent, disc) = (AgentConfig::default(), DiscConfig::default());
+        for (id, _) in PRESETS {
+            let bgail = preset(id).imitation_config(Algo::Bgail);
+            assert_eq!(agent.value_minibatch, bgail.agent.value_minibatch, "{id}");
+            assert_eq!(agent.value_epochs, bgail.agent.value_epochs, "{id}");
+            assert_eq!((agent.gamma, agent.lambda), (bgail.agent.gamma, bgail.agent.lambda), "{id}");
+            assert_eq!(agent.trpo, bgail.agent.trpo, "{id}");
+            assert_eq!(
+                (disc.particles, disc.lr, disc.updates, disc.entropy_bonus, disc.likelihood),
+                (
+                    bgail.disc.particles,
+                    bgail.disc.lr,
+                    bgail.disc.updates,
+                    bgail.disc.entropy_bonus,
+                    bgail.disc.likelihood
+                ),
+                "{id}"
+            );
+        }
+    }
+}

@@ -30,7 +30,9 @@ pub struct AgentConfig {
 }
 
 impl Default for AgentConfig {
-    /// The BGAIL authors' settings (DESIGN.md §4).
+    /// The BGAIL authors' settings (DESIGN.md §4), their normaliser floor included (the presets
+    /// keep the epsilon floor their runs were made with; the floor measured no better on Hopper
+    /// and Ant, see results/README.md).
     fn default() -> Self {
         Self {
             policy_hidden: vec![100, 100],
