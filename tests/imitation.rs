@@ -172,7 +172,8 @@ fn overlapped_iterations_end_bit_identical_to_serial_ones() {
     let task = task_by_name("hopper").unwrap();
     let demos = demos();
     for algo in [Algo::Bgail, Algo::Gail] {
-        let run = |lookahead: bool| -> Vec<zoo::checkpoint::Checkpoint> {
+        use zoo::imitation::trainer::Lookahead;
+        let run = |lookahead: Lookahead| -> Vec<zoo::checkpoint::Checkpoint> {
             let mut t = zoo::imitation::trainer::Trainer::new(task, &demos, small_config(algo, 4), 6, 2).unwrap();
             t.lookahead = lookahead;
             (0..4)
@@ -182,7 +183,7 @@ fn overlapped_iterations_end_bit_identical_to_serial_ones() {
                 })
                 .collect()
         };
-        let (overlapped, serial) = (run(true), run(false));
+        let (overlapped, serial) = (run(Lookahead::Always), run(Lookahead::Never));
         for (i, (a, b)) in overlapped.iter().zip(&serial).enumerate() {
             assert_eq!(a.tensors.keys().collect::<Vec<_>>(), b.tensors.keys().collect::<Vec<_>>());
             for (name, t) in &a.tensors {

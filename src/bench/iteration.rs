@@ -12,7 +12,7 @@ use super::median;
 
 use crate::envs::Task;
 use crate::imitation::Demonstrations;
-use crate::imitation::trainer::{Algo, PhaseTimes, Trainer};
+use crate::imitation::trainer::{Algo, Lookahead, PhaseTimes, Trainer};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct IterationBench {
@@ -89,7 +89,7 @@ pub fn bench_iteration(
     }
     let cpu_s = cpu_seconds() - cpu_start;
     // Serially: the first iteration uses the rollout collected ahead; the rest collect their own.
-    trainer.lookahead = false;
+    trainer.lookahead = Lookahead::Never;
     trainer.iterate()?;
     let mut serial = Vec::new();
     for _ in 0..repeats {

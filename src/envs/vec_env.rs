@@ -130,6 +130,8 @@ pub struct VecEnv {
     obs: Vec<f64>,
     final_obs: Vec<f64>,
     steps: Vec<VecStep>,
+    /// Step every env on the calling thread, leaving the helpers parked.
+    solo: bool,
 }
 
 impl VecEnv {
@@ -185,6 +187,7 @@ impl VecEnv {
             obs: vec![0.0; n * obs_dim],
             final_obs: vec![0.0; n * obs_dim],
             steps: vec![VecStep::default(); n],
+            solo: false,
         };
         vec_env.gather()?;
         Ok(vec_env)
@@ -196,6 +199,13 @@ impl VecEnv {
 
     pub fn num_envs(&self) -> usize {
         self.num_envs
+    }
+
+    /// While `solo`, the calling thread steps every env itself and the helpers stay parked: for
+    /// when another thread already has the other cores (the trainer's SVGD steps), where
+    /// lockstep helpers would only wait on each other. The results are the same either way.
+    pub fn set_solo(&mut self, solo: bool) {
+        self.solo = solo;
     }
 
     /// Worker threads, the calling thread included.
@@ -272,6 +282,13 @@ impl VecEnv {
             let len = chunk.actions.len();
             chunk.actions.copy_from_slice(&actions[offset..offset + len]);
             offset += len;
+        }
+        if self.solo || self.helpers.is_empty() {
+            for k in 0..shared.chunks.len() {
+                shared.chunk(k).run(act_dim, self.spec.obs_dim);
+            }
+            self.gather()?;
+            return Ok(&self.steps);
         }
         let target = shared.finished.load(Ordering::Acquire) + self.helpers.len() as u64;
         shared.generation.fetch_add(1, Ordering::AcqRel);

@@ -212,12 +212,26 @@ pub struct Trainer {
     pub wall_s: f64,
     seed: u64,
     last_rollout: Option<Rollout>,
-    /// Collect the next rollout beside the SVGD steps (on by default; off gives the same
-    /// results, serially).
-    pub lookahead: bool,
+    /// When to collect the next rollout beside the SVGD steps. Every choice gives the same
+    /// results; only the time differs.
+    pub lookahead: Lookahead,
+    /// Whether the latest SVGD steps outlasted the policy step.
+    svgd_outlasts_policy: bool,
     /// The next iteration's rollout, collected ahead, with the sampler's state from before it
     /// (which a checkpoint records, so that a resumed run collects the same rollout again).
     ahead: Option<(Rollout, SamplerState)>,
+}
+
+/// When the trainer collects the next rollout ahead, beside the SVGD steps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Lookahead {
+    /// Serially, at the start of each iteration, on every env worker.
+    Never,
+    Always,
+    /// When the latest SVGD steps outlasted the policy step (the default). Only then does it pay:
+    /// the main thread would otherwise wait for them. When they finish first, the next rollout
+    /// is better collected on every env worker at the start of the next iteration.
+    WhenSvgdIsLonger,
 }
 
 /// Where the sampler stands: every env's state and the action noise's stream.
@@ -252,6 +266,7 @@ impl Trainer {
         let sampler = Sampler::new(task, config.n_envs, workers, seed)?;
         let expert = ExpertData::new(demos, config.expert_subsample);
         let disc_rng = ChaCha8Rng::seed_from_u64(seed ^ 0xd15c_0000_0000_0000);
+        let svgd_outlasts_policy = config.disc.particles > 1;
         Ok(Self {
             disc_rng,
             task,
@@ -266,7 +281,8 @@ impl Trainer {
             wall_s: 0.0,
             seed,
             last_rollout: None,
-            lookahead: true,
+            lookahead: Lookahead::WhenSvgdIsLonger,
+            svgd_outlasts_policy,
             ahead: None,
         })
     }
@@ -291,7 +307,12 @@ impl Trainer {
         // and the next rollout.
         let n = rollout.len();
         let segments = rollout.segments();
-        let look_ahead = self.lookahead && self.iteration + 1 < self.config.iterations;
+        let look_ahead = self.iteration + 1 < self.config.iterations
+            && match self.lookahead {
+                Lookahead::Never => false,
+                Lookahead::Always => true,
+                Lookahead::WhenSvgdIsLonger => self.svgd_outlasts_policy,
+            };
         let (agent, rng, sampler) = (&mut self.agent, &mut self.rng, &mut self.sampler);
         let (disc, disc_rng, expert, config) = (&mut self.disc, &mut self.disc_rng, &self.expert, &self.config);
         let (update, ahead, disc_result) = std::thread::scope(|scope| {
@@ -322,8 +343,11 @@ impl Trainer {
             let ahead = match (&update, look_ahead) {
                 (Ok(_), true) => Some((|| -> Result<(Rollout, SamplerState)> {
                     let before = SamplerState { envs: sampler.vec_env.snapshots(), rng: sampler.rng().clone() };
-                    let next = sampler.collect(&agent.policy_weights()?, &agent.obs_norm, config.batch)?;
-                    Ok((next, before))
+                    // The SVGD thread has a core; the envs step on this one alone.
+                    sampler.vec_env.set_solo(true);
+                    let next = sampler.collect(&agent.policy_weights()?, &agent.obs_norm, config.batch);
+                    sampler.vec_env.set_solo(false);
+                    Ok((next?, before))
                 })()),
                 _ => None,
             };
@@ -337,6 +361,7 @@ impl Trainer {
         times.policy = policy_s;
         times.lookahead = lookahead_s;
         times.discriminator = disc_s;
+        self.svgd_outlasts_policy = disc_s > policy_s;
         self.iteration += 1;
         self.env_steps += n;
         let stats = IterationStats {
