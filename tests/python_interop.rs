@@ -112,3 +112,50 @@ fn python_urllib_gets_a_413_json_error_for_a_60_mb_body() {
     assert!(lines[0]["body"]["error"].as_str().unwrap().contains("too large"), "{stdout}");
     assert_eq!(lines[1]["healthz"], 200, "the server stays up: {stdout}");
 }
+
+/// clients/python/zoo_reward.py on Gymnasium's own Hopper-v5, single and vectorised, against a
+/// real `zoo serve`: every wrapped reward equals the library's predictive reward for the same
+/// pair minus α·std, recomputed here from the checkpoint, and the vector wrapper scores no pair
+/// for the step that only resets a finished sub-env.
+#[test]
+#[cfg_attr(
+    not(zoo_python),
+    ignore = "needs ZOO_PYTHON, a Python with numpy, safetensors and gymnasium (make test sets it)"
+)]
+fn gymnasium_wrapper_rewards_with_the_predictive_cost() {
+    let python = python();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = common::fresh_dir("interop", "wrapper");
+    std::fs::create_dir_all(&dir).unwrap();
+    let demos =
+        zoo::imitation::Demonstrations::load(&root.join("checkpoints/experts/hopper-demos.safetensors")).unwrap();
+    let mut config = zoo::preset::preset("Hopper-v5").imitation_config(zoo::imitation::trainer::Algo::Bgail);
+    (config.batch, config.n_envs, config.disc.particles) = (200, 2, 3);
+    let mut t = zoo::imitation::trainer::Trainer::new(zoo::envs::task_by_name("hopper").unwrap(), &demos, config, 2, 1)
+        .unwrap();
+    t.iterate().unwrap();
+    let checkpoint = dir.join("hopper-bgail.safetensors");
+    t.checkpoint().unwrap().save(&checkpoint).unwrap();
+    let disc = zoo::model::LoadedModel::load(&checkpoint).unwrap().disc.expect("a BGAIL checkpoint has particles");
+    let url = common::start_server(&dir, 4 << 20);
+    let alpha = 0.5;
+    let script = root.join("tests/fixtures/zoo_reward_check.py");
+    let out = Command::new(&python).arg(&script).args([&url, "hopper-bgail", &alpha.to_string()]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let got: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for kind in ["single", "vector"] {
+        let steps = got[kind].as_array().unwrap();
+        assert!(steps.len() >= 40, "{kind}: {} steps", steps.len());
+        let rows = |key: &str| -> Vec<f64> {
+            steps.iter().flat_map(|s| s[key].as_array().unwrap().iter().map(|v| v.as_f64().unwrap())).collect()
+        };
+        let cost = disc.predictive_cost(&rows("obs"), &rows("action")).unwrap();
+        for (i, s) in steps.iter().enumerate() {
+            let expected = -cost.cost[i] - alpha * cost.std[i];
+            let reward = s["reward"].as_f64().unwrap();
+            assert!((reward - expected).abs() < 1e-9, "{kind} step {i}: wrapper {reward} vs zoo {expected}");
+        }
+        assert!(cost.std.iter().any(|&s| s > 0.0), "three particles disagree somewhere");
+    }
+    assert!(got["unscored"].as_u64().unwrap() >= 1, "a sub-env finished an episode and was reset: {got}");
+}
