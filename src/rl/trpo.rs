@@ -43,11 +43,29 @@ pub fn fisher_vector_product(
     old: &Dist,
     v: &[f64],
 ) -> Result<Vec<f64>> {
-    check_second_order_autodiff().map_err(candle_core::Error::Msg)?;
-    let kl = old.kl(&policy.dist(obs)?)?.mean_all()?;
-    let grads = kl.backward()?;
-    let grad_dot_v = params.dot_grads(&grads, v)?;
-    params.flat_grad(&grad_dot_v.backward()?)
+    FisherOperator::new(policy, params, obs, old)?.apply(v)
+}
+
+/// The Fisher information at the current parameters, ready to multiply vectors: the graph of
+/// ∇_θ KL is built once, and each product is one more backward pass through it. Conjugate
+/// gradient takes 11 products per TRPO step; the first-order pass they share is done once.
+pub struct FisherOperator<'a> {
+    params: &'a Params,
+    kl_grads: candle_core::backprop::GradStore,
+}
+
+impl<'a> FisherOperator<'a> {
+    pub fn new(policy: &GaussianPolicy, params: &'a Params, obs: &Tensor, old: &Dist) -> Result<Self> {
+        check_second_order_autodiff().map_err(candle_core::Error::Msg)?;
+        let kl = old.kl(&policy.dist(obs)?)?.mean_all()?;
+        Ok(Self { params, kl_grads: kl.backward()? })
+    }
+
+    /// F v.
+    pub fn apply(&self, v: &[f64]) -> Result<Vec<f64>> {
+        let grad_dot_v = self.params.dot_grads(&self.kl_grads, v)?;
+        self.params.flat_grad(&grad_dot_v.backward()?)
+    }
 }
 
 /// Solves A x = b for symmetric positive-definite A given as a product `a(v) = A v`,
@@ -153,8 +171,9 @@ pub fn trpo_step(
     } else {
         (obs.clone(), old.detach())
     };
+    let fisher = FisherOperator::new(policy, &params, &fvp_obs, &fvp_old)?;
     let damped_fvp = |v: &[f64]| -> Result<Vec<f64>> {
-        let mut fv = fisher_vector_product(policy, &params, &fvp_obs, &fvp_old, v)?;
+        let mut fv = fisher.apply(v)?;
         fv.iter_mut().zip(v).for_each(|(f, x)| *f += cfg.cg_damping * x);
         Ok(fv)
     };
