@@ -159,3 +159,52 @@ fn gymnasium_wrapper_rewards_with_the_predictive_cost() {
     }
     assert!(got["unscored"].as_u64().unwrap() >= 1, "a sub-env finished an episode and was reset: {got}");
 }
+
+/// Datasets written by Minari's own `DataCollector` on Gymnasium's Hopper-v5 import as zoo
+/// demonstrations: the pairs and episode ends equal what the collector saw, `zoo train --demos`
+/// trains on one, and a dataset of another env, of a non-v5 env, with ragged lengths or with no
+/// episodes is refused with a clear error.
+#[test]
+#[cfg_attr(not(zoo_python), ignore = "needs ZOO_PYTHON, a Python with minari (make test sets it)")]
+fn minari_datasets_import_as_demonstrations() {
+    let python = python();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = common::fresh_dir("interop", "minari");
+    let out = Command::new(&python).arg(root.join("tests/fixtures/minari_datasets.py")).arg(&dir).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let made: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let path = |k: &str| std::path::PathBuf::from(made[k].as_str().unwrap());
+    let demos = zoo::imitation::Demonstrations::load_for(&path("good"), "Hopper-v5").unwrap();
+    let seen = made["seen"].as_array().unwrap();
+    assert_eq!(demos.episode_lengths.len(), seen.len());
+    let (mut obs, mut actions, mut ends) = (Vec::new(), Vec::new(), Vec::new());
+    for (e, episode) in seen.iter().enumerate() {
+        let pairs = episode["pairs"].as_array().unwrap();
+        assert_eq!(demos.episode_lengths[e], pairs.len());
+        for p in pairs {
+            obs.extend(p[0].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()));
+            actions.extend(p[1].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()));
+        }
+        ends.push(episode["terminated"].as_bool().unwrap());
+    }
+    assert_eq!(demos.obs, obs, "observations");
+    assert_eq!(demos.actions, actions, "actions");
+    assert_eq!(demos.episode_terminated.as_deref(), Some(&ends[..]));
+    assert!(ends.contains(&true) && ends.contains(&false), "both kinds of episode end: {ends:?}");
+
+    let run = dir.join("run");
+    let good = path("good");
+    let args = ["train", "--algo", "gail", "--iters", "2", "--batch", "200", "--demos", good.to_str().unwrap()];
+    let (code, _, stderr) = common::zoo(&[&args[..], &["--out", run.to_str().unwrap()]].concat());
+    assert_eq!(code, 0, "{stderr}");
+
+    for (dataset, env, needle) in [
+        ("walker", "Hopper-v5", "is a Minari dataset of Walker2d-v5, but training is on Hopper-v5"),
+        ("v4", "Hopper-v5", "was recorded on Hopper-v4; zoo's tasks are Hopper-v5"),
+        ("ragged", "Hopper-v5", "episode_1 is ragged: 31 observations, 29 actions"),
+        ("empty", "Hopper-v5", "holds no episode_<i> groups"),
+    ] {
+        let err = zoo::imitation::Demonstrations::load_for(&path(dataset), env).unwrap_err();
+        assert!(zoo::error_text(&err).contains(needle), "{dataset}: {}", zoo::error_text(&err));
+    }
+}

@@ -25,6 +25,9 @@ pub struct Demonstrations {
     pub actions: Vec<f64>,
     pub episode_lengths: Vec<usize>,
     pub episode_returns: Vec<f64>,
+    /// Whether each episode ended by termination (a fall) rather than truncation (the time
+    /// limit), where the source says (files written before this was kept do not).
+    pub episode_terminated: Option<Vec<bool>>,
 }
 
 pub const FORMAT: &str = "zoo-demos";
@@ -53,6 +56,7 @@ impl Demonstrations {
             actions: self.actions[..pairs * self.act_dim].to_vec(),
             episode_lengths: self.episode_lengths[..n].to_vec(),
             episode_returns: self.episode_returns[..n].to_vec(),
+            episode_terminated: self.episode_terminated.as_ref().map(|t| t[..n].to_vec()),
             ..self.clone()
         })
     }
@@ -95,6 +99,7 @@ impl Demonstrations {
             actions: Vec::new(),
             episode_lengths: Vec::new(),
             episode_returns: Vec::new(),
+            episode_terminated: Some(Vec::new()),
         };
         let max_attempts = if complete_only { 20 * episodes } else { episodes };
         let mut attempts = 0;
@@ -133,6 +138,7 @@ impl Demonstrations {
             demos.actions.extend_from_slice(&action_rows);
             demos.episode_lengths.push(len);
             demos.episode_returns.push(ret);
+            demos.episode_terminated.as_mut().expect("set above").push(terminated);
         }
         Ok(demos)
     }
@@ -147,6 +153,9 @@ impl Demonstrations {
         file.insert("actions", vec![n, self.act_dim], self.actions.clone());
         file.insert_vec("episode_lengths", self.episode_lengths.iter().map(|&l| l as f64).collect());
         file.insert_vec("episode_returns", self.episode_returns.clone());
+        if let Some(t) = &self.episode_terminated {
+            file.insert_vec("episode_terminated", t.iter().map(|&b| f64::from(u8::from(b))).collect());
+        }
         file.save(path)?;
         Ok(())
     }
@@ -165,7 +174,15 @@ impl Demonstrations {
                 actions: t.actions,
                 episode_lengths: t.lengths,
                 episode_returns: t.returns,
+                episode_terminated: None,
             });
+        }
+        if super::minari::is_dataset(path) {
+            let demos = super::minari::load(path)?;
+            if demos.env != env {
+                bail!("{} is a Minari dataset of {}, but training is on {env}", path.display(), demos.env);
+            }
+            return Ok(demos);
         }
         Self::load(path)
     }
@@ -193,6 +210,12 @@ impl Demonstrations {
             obs: file.tensor("obs", n * spec.obs_dim, &shown)?.to_vec(),
             actions: file.tensor("actions", n * spec.act_dim, &shown)?.to_vec(),
             episode_returns: file.tensor("episode_returns", lengths.len(), &shown)?.to_vec(),
+            episode_terminated: match file.tensors.get("episode_terminated") {
+                Some(_) => {
+                    Some(file.tensor("episode_terminated", lengths.len(), &shown)?.iter().map(|&v| v != 0.0).collect())
+                }
+                None => None,
+            },
             episode_lengths: lengths,
         };
         Ok(demos)

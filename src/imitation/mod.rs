@@ -4,6 +4,7 @@
 pub mod bc;
 pub mod demos;
 pub mod discriminator;
+pub mod minari;
 pub mod npz;
 pub mod recipe;
 pub mod svgd;
