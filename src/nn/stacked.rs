@@ -148,8 +148,8 @@ impl StackedMlp {
 
 /// K tanh MLPs of layer sizes `sizes` applied to the same rows: `x` `[B, in]` and `params`
 /// `[K, P]` (each row one MLP, flattened weight `[out, in]` then bias, layer by layer) give
-/// `[K, B, out]`, differentiable in `params`.
-fn fused_forward(x: &Tensor, params: &Tensor, sizes: &[usize]) -> Result<Tensor> {
+/// `[K, B, out]`, differentiable in `params`. The value net's fitting uses it with K = 1.
+pub fn fused_forward(x: &Tensor, params: &Tensor, sizes: &[usize]) -> Result<Tensor> {
     let k = params.dims2()?.0;
     x.contiguous()?.apply_op2(&params.contiguous()?, StackedForward::new(sizes.to_vec(), k))
 }
