@@ -233,3 +233,44 @@ fn fvp_reports_missing_second_order_autodiff() {
     assert!(out.status.success(), "child failed:\n{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
     assert!(stdout.contains("1 passed"), "{stdout}");
 }
+
+/// The fused value fit takes the same Adam steps, bit for bit, as the same fit written with
+/// candle's own ops through the net's variables (the code it replaced).
+#[test]
+fn value_fit_is_bit_identical_to_the_candle_op_fit() {
+    use rand::seq::SliceRandom;
+    let net = |seed| {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        zoo::nn::Mlp::new(11, &[100, 100], 1, 1.0, DType::F32, &mut rng).unwrap()
+    };
+    let obs: Vec<f64> = (0..300 * 11).map(|i| ((i as f64) * 0.37).sin()).collect();
+    let targets: Vec<f64> = (0..300).map(|i| ((i as f64) * 0.11).cos() * 3.0).collect();
+    let x = zoo::nn::matrix(&obs, 300, 11, DType::F32).unwrap();
+
+    let fused = net(4);
+    let mut adam = zoo::nn::Adam::new(zoo::nn::Params::new(fused.named_vars()).len(), 1e-3);
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    zoo::rl::value::fit_value(&fused, &mut adam, &x, &targets, 3, 64, &mut rng).unwrap();
+
+    let reference = net(4);
+    let params = zoo::nn::Params::new(reference.named_vars());
+    let mut adam = zoo::nn::Adam::new(params.len(), 1e-3);
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let t = Tensor::from_slice(&targets, (300, 1), &zoo::nn::DEVICE).unwrap().to_dtype(DType::F32).unwrap();
+    let mut order: Vec<u32> = (0..300).collect();
+    for _ in 0..3 {
+        order.shuffle(&mut rng);
+        for chunk in order.chunks(64) {
+            let idx = Tensor::new(chunk, &zoo::nn::DEVICE).unwrap();
+            let pred = reference.forward(&x.index_select(&idx, 0).unwrap()).unwrap();
+            let loss = (pred - t.index_select(&idx, 0).unwrap()).unwrap().sqr().unwrap().mean_all().unwrap();
+            let grad = params.flat_grad(&loss.backward().unwrap()).unwrap();
+            let mut theta = params.flatten().unwrap();
+            adam.descend(&mut theta, &grad);
+            params.set_flat(&theta).unwrap();
+        }
+    }
+    let got = zoo::nn::Params::new(fused.named_vars()).flatten().unwrap();
+    assert_eq!(got, params.flatten().unwrap());
+    assert_ne!(got, zoo::nn::Params::new(net(4).named_vars()).flatten().unwrap(), "the fit moved the net");
+}
