@@ -15,7 +15,7 @@ if [ "$(id -u)" -ne 0 ]; then
   exit 1
 fi
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-work=${ZOO_SLURM_DIR:-/tmp/zoo-slurm-smoke}
+work=${ZOO_SLURM_DIR:-$(mktemp -d -t zoo-slurm-smoke.XXXXXX)}
 host=$(hostname -s)
 cores=$(nproc)
 
