@@ -67,6 +67,7 @@ cleanup() {
   [ -f "$work/slurmd.pid" ] && kill "$(cat "$work/slurmd.pid")" 2>/dev/null || true
   [ -f "$work/slurmctld.pid" ] && kill "$(cat "$work/slurmctld.pid")" 2>/dev/null || true
   [ -n "${munged_pid:-}" ] && kill "$munged_pid" 2>/dev/null || true
+  pkill -u munge -x munged 2>/dev/null || true
 }
 trap cleanup EXIT
 
