@@ -106,23 +106,7 @@ fn a_second_trainer_on_a_folder_in_use_is_refused_at_once_and_changes_nothing() 
         assert_eq!(snapshot(&cell), before, "a refused trainer changed the folder");
     }
     // A grid whose cell is in use reports it busy, not failed, and leaves it alone.
-    let out = zoo_cmd(&[
-        "experiment",
-        "--tasks",
-        "hopper",
-        "--algos",
-        "gail",
-        "--seeds",
-        "1",
-        "--budget",
-        "100000000",
-        "--episodes",
-        "1",
-        "--out",
-        root.to_str().unwrap(),
-    ])
-    .output()
-    .unwrap();
+    let out = zoo_cmd(&grid_args(&root)).output().unwrap();
     let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
     assert_eq!(out.status.code(), Some(zoo::run::EXIT_BUSY as i32), "{stdout}{stderr}");
     assert!(stdout.contains("busy") && !stdout.contains("FAILED"), "{stdout}");
@@ -242,8 +226,10 @@ fn children_of(pid: u32) -> Vec<u32> {
         .collect()
 }
 
-fn long_grid(root: &Path) -> Child {
-    spawn_quiet(&[
+/// A one-cell Hopper GAIL grid into `root`, long enough to be stopped while it runs.
+fn grid_args(root: &Path) -> Vec<&str> {
+    let out = root.to_str().unwrap();
+    vec![
         "experiment",
         "--tasks",
         "hopper",
@@ -256,8 +242,12 @@ fn long_grid(root: &Path) -> Child {
         "--episodes",
         "1",
         "--out",
-        root.to_str().unwrap(),
-    ])
+        out,
+    ]
+}
+
+fn long_grid(root: &Path) -> Child {
+    spawn_quiet(&grid_args(root))
 }
 
 #[test]

@@ -33,6 +33,20 @@ pub struct Demonstrations {
 pub const FORMAT: &str = "zoo-demos";
 
 impl Demonstrations {
+    /// No trajectories yet, of task `spec`, ready to be filled episode by episode.
+    pub fn empty(spec: &crate::envs::TaskSpec) -> Self {
+        Self {
+            env: spec.id.to_string(),
+            obs_dim: spec.obs_dim,
+            act_dim: spec.act_dim,
+            obs: Vec::new(),
+            actions: Vec::new(),
+            episode_lengths: Vec::new(),
+            episode_returns: Vec::new(),
+            episode_terminated: Some(Vec::new()),
+        }
+    }
+
     pub fn len(&self) -> usize {
         self.episode_lengths.iter().sum()
     }
@@ -91,16 +105,7 @@ impl Demonstrations {
         let mut env = MujocoEnv::new(task)?;
         let spec = task.spec();
         let (low, high) = (env.action_low().to_vec(), env.action_high().to_vec());
-        let mut demos = Demonstrations {
-            env: spec.id.to_string(),
-            obs_dim: spec.obs_dim,
-            act_dim: spec.act_dim,
-            obs: Vec::new(),
-            actions: Vec::new(),
-            episode_lengths: Vec::new(),
-            episode_returns: Vec::new(),
-            episode_terminated: Some(Vec::new()),
-        };
+        let mut demos = Demonstrations::empty(spec);
         let max_attempts = if complete_only { 20 * episodes } else { episodes };
         let mut attempts = 0;
         while demos.episode_lengths.len() < episodes {

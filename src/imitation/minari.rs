@@ -56,16 +56,7 @@ pub fn load(dir: &Path) -> Result<Demonstrations> {
         .collect();
     names.sort();
     ensure!(!names.is_empty(), "{shown}: main_data.hdf5 holds no episode_<i> groups");
-    let mut demos = Demonstrations {
-        env: spec.id.to_string(),
-        obs_dim: spec.obs_dim,
-        act_dim: spec.act_dim,
-        obs: Vec::new(),
-        actions: Vec::new(),
-        episode_lengths: Vec::new(),
-        episode_returns: Vec::new(),
-        episode_terminated: Some(Vec::new()),
-    };
+    let mut demos = Demonstrations::empty(spec);
     for (_, g) in names {
         let read =
             |name: &str| file.dataset(&format!("{g}/{name}")).with_context(|| format!("{shown}: {g} has no {name}"));
