@@ -208,3 +208,92 @@ fn minari_datasets_import_as_demonstrations() {
         assert!(zoo::error_text(&err).contains(needle), "{dataset}: {}", zoo::error_text(&err));
     }
 }
+
+/// zoo's shipped Hopper demonstrations round-trip through Minari: `zoo demos convert` writes a
+/// dataset that `minari.load_dataset` reads with every observation and reward exact (rewards
+/// summing to each episode's recorded return), actions at f32, and each episode's end where
+/// zoo recorded it; converting that dataset back gives the same pairs.
+#[test]
+#[cfg_attr(not(zoo_python), ignore = "needs ZOO_PYTHON, a Python with minari (make test sets it)")]
+fn shipped_demonstrations_round_trip_through_minari() {
+    let python = python();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = common::fresh_dir("interop", "minari-export");
+    let shipped = root.join("checkpoints/experts/hopper-demos.safetensors");
+    let id = "mujoco/hopper/zoo-expert-v0";
+    let dataset = dir.join(id);
+    let convert = |from: &Path, to: &Path, extra: &[&str]| {
+        common::zoo(&[&["demos", "convert", from.to_str().unwrap(), to.to_str().unwrap()][..], extra].concat())
+    };
+    let (code, _, stderr) = convert(&shipped, &dataset, &["--dataset-id", id]);
+    assert_eq!(code, 0, "{stderr}");
+
+    let out =
+        Command::new(&python).arg(root.join("tests/fixtures/minari_readback.py")).arg(&dir).arg(id).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let got: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let demos = zoo::imitation::Demonstrations::load(&shipped).unwrap();
+    let episodes = got["episodes"].as_array().unwrap();
+    assert_eq!(got["env_id"], "Hopper-v5");
+    assert_eq!((got["action_dtype"].as_str(), got["observation_dtype"].as_str()), (Some("float32"), Some("float64")));
+    assert_eq!(got["total_episodes"].as_u64(), Some(demos.episode_lengths.len() as u64));
+    assert_eq!(got["total_steps"].as_u64(), Some(demos.len() as u64));
+    let floats = |v: &serde_json::Value| -> Vec<f64> {
+        let rows = v.as_array().unwrap();
+        rows.iter()
+            .flat_map(|r| {
+                r.as_array()
+                    .map_or_else(|| vec![r.as_f64().unwrap()], |r| r.iter().map(|x| x.as_f64().unwrap()).collect())
+            })
+            .collect()
+    };
+    let flags =
+        |v: &serde_json::Value| -> Vec<bool> { v.as_array().unwrap().iter().map(|b| b.as_bool().unwrap()).collect() };
+    let (od, ad) = (demos.obs_dim, demos.act_dim);
+    for (e, range) in demos.trajectories().into_iter().enumerate() {
+        let episode = &episodes[e];
+        let t = range.len();
+        let observations = floats(&episode["observations"]);
+        assert_eq!(observations.len(), (t + 1) * od, "episode {e}: T+1 observations");
+        assert_eq!(observations[..t * od], demos.obs[range.start * od..range.end * od], "episode {e}: observations");
+        let actions = floats(&episode["actions"]);
+        let as_f32: Vec<f64> =
+            demos.actions[range.start * ad..range.end * ad].iter().map(|&a| f64::from(a as f32)).collect();
+        assert_eq!(actions, as_f32, "episode {e}: actions at f32");
+        let rewards = floats(&episode["rewards"]);
+        assert_eq!(rewards.len(), t);
+        assert_eq!(
+            rewards.iter().sum::<f64>(),
+            demos.episode_returns[e],
+            "episode {e}: rewards sum to the recorded return"
+        );
+        let (terminations, truncations) = (flags(&episode["terminations"]), flags(&episode["truncations"]));
+        let last = |flag: bool| (0..t).map(|i| flag && i + 1 == t).collect::<Vec<_>>();
+        // The shipped file predates stored episode ends: each ends where its length says, and
+        // an episode shorter than the time limit ended by a fall.
+        let fell = t < 1000;
+        assert_eq!((terminations, truncations), (last(fell), last(!fell)), "episode {e}: its end");
+    }
+
+    let back = dir.join("back.safetensors");
+    let (code, _, stderr) = convert(&dataset, &back, &[]);
+    assert_eq!(code, 0, "{stderr}");
+    let back = zoo::imitation::Demonstrations::load(&back).unwrap();
+    assert_eq!(back.obs, demos.obs);
+    assert_eq!(back.actions, demos.actions.iter().map(|&a| f64::from(a as f32)).collect::<Vec<_>>());
+    assert_eq!(
+        (back.episode_lengths, back.episode_returns),
+        (demos.episode_lengths.clone(), demos.episode_returns.clone())
+    );
+
+    for (args, needle) in [
+        (vec!["--dataset-id", "mujoco/hopper/other-v0"], "does not end with the dataset id mujoco/hopper/other-v0"),
+        (vec!["--dataset-id", "zoo-expert"], "is not a Minari dataset id"),
+    ] {
+        let (code, _, stderr) = convert(&shipped, &dir.join("mujoco/hopper/new-v0"), &args);
+        assert_ne!(code, 0);
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
+    }
+    let (code, _, stderr) = convert(&shipped, &dataset, &["--dataset-id", id]);
+    assert!(code != 0 && stderr.contains("already exists"), "{stderr}");
+}

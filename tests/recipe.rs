@@ -53,3 +53,33 @@ fn a_rebuild_whose_checksum_differs_is_refused_and_writes_nothing() {
     assert!(stderr.contains("rebuilt demonstrations have sha256 4044e733"), "{stderr}");
     assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1, "only the recipe is left");
 }
+
+/// Files recorded before zoo kept per-step rewards recover them by replay: replaying sampled,
+/// complete-only demonstrations (whose seeds skip the episodes that fell) gives exactly the
+/// rewards, final observations and ends the recording kept, and a trajectory the env does not
+/// reproduce, or one that starts from no nearby seed, is refused.
+#[test]
+fn replay_recovers_what_the_recording_kept_and_refuses_what_it_cannot_reproduce() {
+    let expert = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("checkpoints/experts/hopper.safetensors");
+    let (task, actor, _) = zoo::model::load_policy(&expert).unwrap();
+    let recorded = zoo::imitation::Demonstrations::record(task, &actor, 3, 5, true, true).unwrap();
+    assert!(recorded.transitions.is_some() && recorded.episode_terminated.is_some());
+    let old_style = zoo::imitation::Demonstrations { transitions: None, episode_terminated: None, ..recorded.clone() };
+
+    let mut replayed = old_style.clone();
+    replayed.replay(5).unwrap();
+    assert_eq!(replayed, recorded);
+
+    let mut tampered = old_style.clone();
+    let i = 1500 * tampered.obs_dim + 2;
+    tampered.obs[i] += 1e-12;
+    let err = tampered.replay(5).unwrap_err();
+    assert!(zoo::error_text(&err).contains("trajectory 1 diverges from its replay at step 500"), "{err:#}");
+
+    let mut unseeded = old_style;
+    let err = unseeded.replay(1_000_000).unwrap_err();
+    assert!(
+        zoo::error_text(&err).contains("trajectory 0 of these Hopper-v5 demonstrations starts from no reset seed"),
+        "{err:#}"
+    );
+}

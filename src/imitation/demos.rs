@@ -2,11 +2,13 @@
 //!
 //! Stored as a safetensors file with tensors `obs` `[N, obs_dim]`, `actions` `[N, act_dim]`,
 //! `episode_lengths` `[E]` and `episode_returns` `[E]`, and metadata `format` = `zoo-demos`,
-//! `env`, `source` and `seed`.
+//! `env`, `source` and `seed`. Files recorded since Minari export exists also hold
+//! `episode_terminated` `[E]`, `rewards` `[N]` and `final_obs` `[E, obs_dim]`; for older ones
+//! [`Demonstrations::replay`] recovers them from the env.
 
 use std::path::Path;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result, bail, ensure};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -28,6 +30,18 @@ pub struct Demonstrations {
     /// Whether each episode ended by termination (a fall) rather than truncation (the time
     /// limit), where the source says (files written before this was kept do not).
     pub episode_terminated: Option<Vec<bool>>,
+    /// Per-step rewards and final observations, where the source kept them (a Minari dataset
+    /// needs them; training does not).
+    pub transitions: Option<Transitions>,
+}
+
+/// What a trajectory dataset such as Minari's records beyond the pairs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Transitions {
+    /// The env's reward for each pair, `[N]`.
+    pub rewards: Vec<f64>,
+    /// Each episode's observation after its last action, `[E, obs_dim]`.
+    pub final_obs: Vec<f64>,
 }
 
 pub const FORMAT: &str = "zoo-demos";
@@ -44,6 +58,7 @@ impl Demonstrations {
             episode_lengths: Vec::new(),
             episode_returns: Vec::new(),
             episode_terminated: Some(Vec::new()),
+            transitions: Some(Transitions { rewards: Vec::new(), final_obs: Vec::new() }),
         }
     }
 
@@ -71,6 +86,10 @@ impl Demonstrations {
             episode_lengths: self.episode_lengths[..n].to_vec(),
             episode_returns: self.episode_returns[..n].to_vec(),
             episode_terminated: self.episode_terminated.as_ref().map(|t| t[..n].to_vec()),
+            transitions: self.transitions.as_ref().map(|t| Transitions {
+                rewards: t.rewards[..pairs].to_vec(),
+                final_obs: t.final_obs[..n * self.obs_dim].to_vec(),
+            }),
             ..self.clone()
         })
     }
@@ -120,7 +139,7 @@ impl Demonstrations {
             attempts += 1;
             let mut rng = ChaCha8Rng::seed_from_u64(episode_seed ^ 0xd3_0000_0000);
             env.reset(Some(episode_seed));
-            let (mut obs_rows, mut action_rows) = (Vec::new(), Vec::new());
+            let (mut obs_rows, mut action_rows, mut rewards) = (Vec::new(), Vec::new(), Vec::new());
             let (mut ret, mut len) = (0.0, 0);
             let terminated = loop {
                 let obs = env.obs().to_vec();
@@ -131,6 +150,7 @@ impl Demonstrations {
                 obs_rows.extend_from_slice(&obs);
                 action_rows.extend_from_slice(&clipped);
                 ret += step.reward;
+                rewards.push(step.reward);
                 len += 1;
                 if step.done() {
                     break step.terminated;
@@ -144,8 +164,74 @@ impl Demonstrations {
             demos.episode_lengths.push(len);
             demos.episode_returns.push(ret);
             demos.episode_terminated.as_mut().expect("set above").push(terminated);
+            let transitions = demos.transitions.as_mut().expect("set above");
+            transitions.rewards.extend_from_slice(&rewards);
+            transitions.final_obs.extend_from_slice(env.obs());
         }
         Ok(demos)
+    }
+
+    /// Recovers what files recorded before zoo kept it lack: per-step rewards, final
+    /// observations and how each episode ended. Each trajectory is replayed from the reset seed
+    /// whose observation it starts with, searched from `first_seed` (the file's `seed`) on, in
+    /// order, as `zoo demos` tried them. Fails unless the replay reproduces every stored
+    /// observation and return exactly, so what it adds is what the recording saw.
+    pub fn replay(&mut self, first_seed: u64) -> Result<()> {
+        let task = crate::envs::task_by_name(&self.env)?;
+        let mut env = MujocoEnv::new(task)?;
+        let episodes = self.episode_lengths.len();
+        // `zoo demos --complete-only` tries up to 20 seeds per kept episode.
+        let last_seed = first_seed.saturating_add(20 * episodes as u64 + 20);
+        let (mut rewards, mut final_obs, mut ends) = (Vec::new(), Vec::new(), Vec::new());
+        let mut seed = first_seed;
+        for (e, range) in self.trajectories().into_iter().enumerate() {
+            let row = |i: usize| &self.obs[i * self.obs_dim..(i + 1) * self.obs_dim];
+            loop {
+                if seed > last_seed {
+                    bail!(
+                        "trajectory {e} of these {} demonstrations starts from no reset seed in {first_seed}..={last_seed}, \
+                         so its rewards cannot be replayed; only demonstrations recorded by `zoo demos` replay",
+                        self.env
+                    );
+                }
+                seed += 1;
+                if env.reset(Some(seed - 1)) == row(range.start) {
+                    break;
+                }
+            }
+            let mut ret = 0.0;
+            for i in range.clone() {
+                if env.obs() != row(i) {
+                    bail!(
+                        "trajectory {e} diverges from its replay at step {}: not recorded by this zoo's env",
+                        i - range.start
+                    );
+                }
+                let step = env.step(&self.actions[i * self.act_dim..(i + 1) * self.act_dim])?;
+                ret += step.reward;
+                rewards.push(step.reward);
+                if step.done() != (i + 1 == range.end) {
+                    bail!(
+                        "trajectory {e} ends at step {} on replay, not at its stored length {}",
+                        i - range.start + 1,
+                        range.len()
+                    );
+                }
+                if step.done() {
+                    ends.push(step.terminated);
+                }
+            }
+            if ret != self.episode_returns[e] {
+                bail!("trajectory {e} replays to return {ret}, not its stored {}", self.episode_returns[e]);
+            }
+            final_obs.extend_from_slice(env.obs());
+        }
+        if let Some(stored) = &self.episode_terminated {
+            ensure!(*stored == ends, "the replayed episode ends differ from the stored ones");
+        }
+        self.episode_terminated = Some(ends);
+        self.transitions = Some(Transitions { rewards, final_obs });
+        Ok(())
     }
 
     pub fn save(&self, path: &Path, source: &str, seed: u64) -> Result<()> {
@@ -160,6 +246,10 @@ impl Demonstrations {
         file.insert_vec("episode_returns", self.episode_returns.clone());
         if let Some(t) = &self.episode_terminated {
             file.insert_vec("episode_terminated", t.iter().map(|&b| f64::from(u8::from(b))).collect());
+        }
+        if let Some(t) = &self.transitions {
+            file.insert_vec("rewards", t.rewards.clone());
+            file.insert("final_obs", vec![self.episode_lengths.len(), self.obs_dim], t.final_obs.clone());
         }
         file.save(path)?;
         Ok(())
@@ -180,6 +270,7 @@ impl Demonstrations {
                 episode_lengths: t.lengths,
                 episode_returns: t.returns,
                 episode_terminated: None,
+                transitions: None,
             });
         }
         if super::minari::is_dataset(path) {
@@ -219,6 +310,13 @@ impl Demonstrations {
                 Some(_) => {
                     Some(file.tensor("episode_terminated", lengths.len(), &shown)?.iter().map(|&v| v != 0.0).collect())
                 }
+                None => None,
+            },
+            transitions: match file.tensors.get("rewards") {
+                Some(_) => Some(Transitions {
+                    rewards: file.tensor("rewards", n, &shown)?.to_vec(),
+                    final_obs: file.tensor("final_obs", lengths.len() * spec.obs_dim, &shown)?.to_vec(),
+                }),
                 None => None,
             },
             episode_lengths: lengths,

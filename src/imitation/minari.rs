@@ -88,7 +88,11 @@ pub fn load(dir: &Path) -> Result<Demonstrations> {
         let o = obs.read_f64()?;
         demos.obs.extend_from_slice(&o[..t * spec.obs_dim]);
         demos.actions.extend(act.read_f32()?.into_iter().map(f64::from));
-        demos.episode_returns.push(rew.read_f64()?.iter().sum());
+        let rewards = rew.read_f64()?;
+        demos.episode_returns.push(rewards.iter().sum());
+        let transitions = demos.transitions.as_mut().expect("set by empty");
+        transitions.rewards.extend_from_slice(&rewards);
+        transitions.final_obs.extend_from_slice(&o[t * spec.obs_dim..]);
         demos.episode_lengths.push(t);
         let (terminated, truncated) = (term.read_u8()?, trunc.read_u8()?);
         ensure!(
@@ -98,4 +102,149 @@ pub fn load(dir: &Path) -> Result<Demonstrations> {
         demos.episode_terminated.as_mut().expect("set above").push(terminated[t - 1] != 0);
     }
     Ok(demos)
+}
+
+/// Writes `demos` as the Minari dataset `dataset_id` (e.g. `mujoco/hopper/zoo-expert-v0`) in
+/// `dir`, laid out as `DataCollector.create_dataset` lays one out, so that `minari.load_dataset`
+/// reads it with `MINARI_DATASETS_PATH` set to the folder above the id's components. The
+/// demonstrations need their [`Transitions`](super::demos::Transitions) and episode ends (see
+/// [`Demonstrations::replay`]). Observations and rewards stay f64; actions become f32, the
+/// dtype of these tasks' action space. The folder is written whole or not at all.
+pub fn save(demos: &Demonstrations, dir: &Path, dataset_id: &str) -> Result<()> {
+    let shown = dir.display().to_string();
+    check_dataset_id(dir, dataset_id)?;
+    ensure!(!dir.exists(), "{shown} already exists; remove it or name another folder");
+    let transitions = demos.transitions.as_ref().context("the demonstrations have no per-step rewards to export")?;
+    let terminated =
+        demos.episode_terminated.as_ref().context("the demonstrations do not say how their episodes ended")?;
+    let task = crate::envs::task_by_name(&demos.env)?;
+    let env = crate::envs::MujocoEnv::new(task)?;
+    let (od, ad) = (demos.obs_dim, demos.act_dim);
+    let bool_type = || {
+        // h5py stores numpy's bool as this int8 enumeration, which is what Minari writes.
+        hdf5_pure::EnumTypeBuilder::with_base(hdf5_pure::make_i8_type()).value("FALSE", 0).value("TRUE", 1).build()
+    };
+    let mut file = hdf5_pure::FileBuilder::new();
+    for (e, range) in demos.trajectories().into_iter().enumerate() {
+        let t = range.len();
+        let mut observations = demos.obs[range.start * od..range.end * od].to_vec();
+        observations.extend_from_slice(&transitions.final_obs[e * od..(e + 1) * od]);
+        let actions: Vec<f32> = demos.actions[range.start * ad..range.end * ad].iter().map(|&a| a as f32).collect();
+        let rewards = &transitions.rewards[range.clone()];
+        // Every episode ends on its last step, by one of the two.
+        let last_step = |flag: bool| (0..t).map(|i| u8::from(flag && i + 1 == t)).collect::<Vec<u8>>();
+        let (terminations, truncations) = (last_step(terminated[e]), last_step(!terminated[e]));
+
+        let mut group = file.create_group(&format!("episode_{e}"));
+        group.create_dataset("observations").with_f64_data(&observations).with_shape(&[t as u64 + 1, od as u64]);
+        group.create_dataset("actions").with_f32_data(&actions).with_shape(&[t as u64, ad as u64]);
+        group.create_dataset("rewards").with_f64_data(rewards);
+        group.create_dataset("terminations").with_enum_u8_data(bool_type()?, &terminations);
+        group.create_dataset("truncations").with_enum_u8_data(bool_type()?, &truncations);
+        let infos = group.create_group("infos").finish();
+        group.add_group(infos);
+        // The per-episode attributes Minari's collector writes (it adds `seed` only when known).
+        let mean = rewards.iter().sum::<f64>() / t as f64;
+        let std = (rewards.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / t as f64).sqrt();
+        let fold = |f: fn(f64, f64) -> f64, start| rewards.iter().copied().fold(start, f);
+        use hdf5_pure::AttrValue::{F64, I64};
+        group.set_attr("id", I64(e as i64));
+        group.set_attr("total_steps", I64(t as i64));
+        group.set_attr("rewards_sum", F64(rewards.iter().sum()));
+        group.set_attr("rewards_mean", F64(mean));
+        group.set_attr("rewards_std", F64(std));
+        group.set_attr("rewards_max", F64(fold(f64::max, f64::NEG_INFINITY)));
+        group.set_attr("rewards_min", F64(fold(f64::min, f64::INFINITY)));
+        file.add_group(group.finish());
+    }
+    let bytes = file.finish().context("encoding main_data.hdf5")?;
+
+    // Spaces and spec are JSON strings inside the JSON, as Minari keeps them. The observation
+    // bounds are infinite, which Python's json spells `Infinity` and serde_json cannot write.
+    let bounds = |v: &[f64]| v.iter().map(|b| b.to_string()).collect::<Vec<_>>().join(", ");
+    let box_space = |dtype: &str, dim: usize, low: String, high: String| {
+        format!(r#"{{"type": "Box", "dtype": "{dtype}", "shape": [{dim}], "low": [{low}], "high": [{high}]}}"#)
+    };
+    let infinite = |sign: &str| vec![format!("{sign}Infinity"); od].join(", ");
+    let spec = task.spec();
+    let class = spec.id.trim_end_matches("-v5");
+    let env_spec = serde_json::json!({
+        "id": spec.id,
+        "entry_point": format!("gymnasium.envs.mujoco.{}_v5:{class}Env", snake_case(class)),
+        "reward_threshold": null,
+        "nondeterministic": false,
+        "max_episode_steps": spec.max_episode_steps,
+        "order_enforce": true,
+        "disable_env_checker": false,
+        "kwargs": {},
+        "additional_wrappers": [],
+        "vector_entry_point": null,
+    });
+    let metadata = serde_json::json!({
+        "dataset_id": dataset_id,
+        "total_episodes": demos.episode_lengths.len(),
+        "total_steps": demos.len(),
+        "data_format": "hdf5",
+        "observation_space": box_space("float64", od, infinite("-"), infinite("")),
+        "action_space": box_space("float32", ad, bounds(env.action_low()), bounds(env.action_high())),
+        "env_spec": env_spec.to_string(),
+        "algorithm_name": "zoo demos",
+        "author": ["zoo"],
+        "dataset_size": (bytes.len() as f64 / 1e6 * 10.0).round() / 10.0,
+        "minari_version": MINARI_VERSION,
+    });
+
+    let partial = dir.with_extension("partial");
+    let _ = std::fs::remove_dir_all(&partial);
+    let write = || -> Result<()> {
+        std::fs::create_dir_all(partial.join("data"))?;
+        crate::checkpoint::write_atomic(&partial.join("data/main_data.hdf5"), &bytes)?;
+        crate::checkpoint::write_atomic(&partial.join("data/metadata.json"), metadata.to_string().as_bytes())?;
+        std::fs::rename(&partial, dir)?;
+        Ok(())
+    };
+    write().map_err(|e| {
+        let _ = std::fs::remove_dir_all(&partial);
+        e.context(format!("writing the Minari dataset {shown}"))
+    })
+}
+
+/// The Minari version whose layout [`save`] writes (and whose `load_dataset` the tests read it
+/// back with).
+const MINARI_VERSION: &str = "0.5.4";
+
+/// A Minari id is `[namespace/]name-vN`, and `load_dataset` finds it at
+/// `$MINARI_DATASETS_PATH/<id>`, so the folder must end with the id's components.
+fn check_dataset_id(dir: &Path, dataset_id: &str) -> Result<()> {
+    let parts: Vec<&str> = dataset_id.split('/').collect();
+    let name = parts.last().copied().unwrap_or_default();
+    let versioned = name
+        .rsplit_once("-v")
+        .is_some_and(|(n, v)| !n.is_empty() && !v.is_empty() && v.bytes().all(|b| b.is_ascii_digit()));
+    ensure!(
+        versioned && parts.iter().all(|p| !p.is_empty()),
+        "`{dataset_id}` is not a Minari dataset id: it needs the form [namespace/]name-vN, e.g. mujoco/hopper/zoo-expert-v0"
+    );
+    let tail: Vec<String> =
+        dir.components().rev().take(parts.len()).map(|c| c.as_os_str().to_string_lossy().into_owned()).collect();
+    let matches = tail.len() == parts.len() && tail.iter().rev().zip(&parts).all(|(a, b)| a == b);
+    ensure!(
+        matches,
+        "{} does not end with the dataset id {dataset_id}; Minari finds a dataset at $MINARI_DATASETS_PATH/<id>, \
+         so write it to <datasets folder>/{dataset_id}",
+        dir.display()
+    );
+    Ok(())
+}
+
+/// `HalfCheetah` → `half_cheetah`, as Gymnasium names its modules.
+fn snake_case(class: &str) -> String {
+    let mut out = String::new();
+    for (i, c) in class.chars().enumerate() {
+        if c.is_ascii_uppercase() && i > 0 {
+            out.push('_');
+        }
+        out.push(c.to_ascii_lowercase());
+    }
+    out
 }
