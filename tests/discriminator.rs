@@ -65,7 +65,7 @@ fn particle_logits(d: &Discriminator, obs: &[f64], act: &[f64]) -> Vec<Vec<f64>>
                     (find("weight"), find("bias"))
                 })
                 .collect();
-            MlpWeights { layers, sizes: vec![5, 16, 16, 1] }.forward(&rows)
+            MlpWeights::new(layers, vec![5, 16, 16, 1]).forward(&rows)
         })
         .collect()
 }

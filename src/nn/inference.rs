@@ -11,9 +11,26 @@ use super::{GaussianPolicy, Mlp, to_f64};
 pub struct MlpWeights {
     pub layers: Vec<(Vec<f64>, Vec<f64>)>,
     pub sizes: Vec<usize>,
+    /// Each layer's weight transposed, `[in × out]`: the forward pass walks the inputs in order
+    /// and updates every output at once, so the outputs fill SIMD lanes while each one's sum
+    /// keeps the order of a plain dot product.
+    columns: Vec<Vec<f64>>,
 }
 
 impl MlpWeights {
+    /// Layers `(weight [out × in], bias [out])` of an MLP with layer sizes `sizes`.
+    pub fn new(layers: Vec<(Vec<f64>, Vec<f64>)>, sizes: Vec<usize>) -> Self {
+        let columns = layers
+            .iter()
+            .zip(sizes.windows(2))
+            .map(|((w, _), io)| {
+                let (n_in, n_out) = (io[0], io[1]);
+                (0..n_in * n_out).map(|j| w[(j % n_out) * n_in + j / n_out]).collect()
+            })
+            .collect();
+        Self { layers, sizes, columns }
+    }
+
     pub fn from_mlp(mlp: &Mlp) -> Result<Self> {
         let mut sizes = vec![mlp.inputs()];
         let mut layers = Vec::with_capacity(mlp.layers.len());
@@ -21,7 +38,7 @@ impl MlpWeights {
             layers.push((to_f64(l.weight.as_tensor())?, to_f64(l.bias.as_tensor())?));
             sizes.push(l.outputs());
         }
-        Ok(Self { layers, sizes })
+        Ok(Self::new(layers, sizes))
     }
 
     pub fn inputs(&self) -> usize {
@@ -37,15 +54,16 @@ impl MlpWeights {
         let rows = input.len() / self.inputs();
         let mut h = input.to_vec();
         let last = self.layers.len() - 1;
-        for (i, (w, b)) in self.layers.iter().enumerate() {
+        for (i, ((_, b), wt)) in self.layers.iter().zip(&self.columns).enumerate() {
             let (n_in, n_out) = (self.sizes[i], self.sizes[i + 1]);
-            let mut out = vec![0.0; rows * n_out];
-            for r in 0..rows {
-                let x = &h[r * n_in..(r + 1) * n_in];
-                for (o, y) in out[r * n_out..(r + 1) * n_out].iter_mut().enumerate() {
-                    let wrow = &w[o * n_in..(o + 1) * n_in];
-                    let s: f64 = wrow.iter().zip(x).map(|(a, b)| a * b).sum();
-                    *y = if i < last { (s + b[o]).tanh() } else { s + b[o] };
+            // -0.0 is the neutral start of Rust's float `sum`, which this used to be.
+            let mut out = vec![-0.0; rows * n_out];
+            for (x, y) in h.chunks(n_in).zip(out.chunks_mut(n_out)) {
+                for (&xk, column) in x.iter().zip(wt.chunks(n_out)) {
+                    y.iter_mut().zip(column).for_each(|(s, &w)| *s += w * xk);
+                }
+                for (s, &c) in y.iter_mut().zip(b) {
+                    *s = if i < last { (*s + c).tanh() } else { *s + c };
                 }
             }
             h = out;

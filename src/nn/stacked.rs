@@ -220,6 +220,49 @@ fn gemm<T: Float>(
     }
 }
 
+/// `lhs[m×k] · rhs[k×n]` into a new row-major `[m×n]`, written by the GEMM without first
+/// being zeroed (a zeroing pass cost as much as the small GEMMs' packing).
+fn gemm_new<T: Float>(
+    (m, n, k): (usize, usize, usize),
+    lhs: &[T],
+    lhs_strides: (usize, usize),
+    rhs: &[T],
+    rhs_strides: (usize, usize),
+) -> Vec<T> {
+    let extent = |(rs, cs): (usize, usize), rows: usize, cols: usize| (rows - 1) * rs + (cols - 1) * cs + 1;
+    assert!(m > 0 && n > 0 && k > 0);
+    assert!(lhs.len() >= extent(lhs_strides, m, k) && rhs.len() >= extent(rhs_strides, k, n));
+    let mut dst: Vec<T> = Vec::with_capacity(m * n);
+    // SAFETY: the asserts keep every read inside `lhs` and `rhs`; `dst` has room for m×n
+    // values at strides (n, 1), and with `read_dst = false` the GEMM only writes it, every
+    // element once (k > 0), before `set_len` exposes it.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            n as isize,
+            false,
+            lhs.as_ptr(),
+            lhs_strides.1 as isize,
+            lhs_strides.0 as isize,
+            rhs.as_ptr(),
+            rhs_strides.1 as isize,
+            rhs_strides.0 as isize,
+            T::ONE,
+            T::ONE,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        );
+        dst.set_len(m * n);
+    }
+    dst
+}
+
 /// Each layer's activations of every particle, kept from the forward pass for the backward.
 enum Activations {
     F32(Vec<Vec<Vec<f32>>>),
@@ -245,7 +288,7 @@ impl StackedForward {
         let p = params.len() / self.k;
         let layers = self.sizes.len() - 1;
         let n_out = self.sizes[layers];
-        let mut out = vec![T::ZERO; self.k * b * n_out];
+        let mut out = Vec::with_capacity(self.k * b * n_out);
         let mut saved = Vec::with_capacity(self.k);
         for k in 0..self.k {
             let theta = &params[k * p..(k + 1) * p];
@@ -256,17 +299,15 @@ impl StackedForward {
                 let (weight, bias) = (&theta[offset..offset + n_in * n_o], &theta[offset + n_in * n_o..][..n_o]);
                 offset += n_in * n_o + n_o;
                 let input: &[T] = if i == 0 { x } else { &hidden[i - 1] };
-                let mut z = vec![T::ZERO; b * n_o];
                 // z = input · weightᵀ, then + bias (the order candle's ops add them in).
-                gemm((b, n_o, n_in), &mut z, (n_o, 1), false, input, (n_in, 1), weight, (1, n_in));
-                for row in z.chunks_mut(n_o) {
-                    row.iter_mut().zip(bias).for_each(|(v, &c)| *v = *v + c);
-                }
+                let mut z = gemm_new((b, n_o, n_in), input, (n_in, 1), weight, (1, n_in));
                 if i + 1 < layers {
-                    z.iter_mut().for_each(|v| *v = v.tanh());
+                    for row in z.chunks_mut(n_o) {
+                        row.iter_mut().zip(bias).for_each(|(v, &c)| *v = (*v + c).tanh());
+                    }
                     hidden.push(z);
                 } else {
-                    out[k * b * n_o..(k + 1) * b * n_o].copy_from_slice(&z);
+                    out.extend(z.chunks(n_o).flat_map(|row| row.iter().zip(bias).map(|(&v, &c)| v + c)));
                 }
             }
             saved.push(hidden);
@@ -305,8 +346,7 @@ impl StackedForward {
                 }
                 // δ_prev = (δ · W) ⊙ (1 − h²), with h the previous layer's tanh output.
                 let weight = &theta[offsets[i]..offsets[i] + n_in * n_o];
-                let mut prev = vec![T::ZERO; b * n_in];
-                gemm((b, n_in, n_o), &mut prev, (n_in, 1), false, &delta, (n_o, 1), weight, (n_in, 1));
+                let mut prev = gemm_new((b, n_in, n_o), &delta, (n_o, 1), weight, (n_in, 1));
                 prev.iter_mut().zip(input).for_each(|(d, &h)| *d = *d * (T::ONE - h * h));
                 delta = prev;
             }
