@@ -55,20 +55,30 @@ impl MlpWeights {
         let mut h = input.to_vec();
         let last = self.layers.len() - 1;
         for (i, ((_, b), wt)) in self.layers.iter().zip(&self.columns).enumerate() {
-            let (n_in, n_out) = (self.sizes[i], self.sizes[i + 1]);
+            let n_out = self.sizes[i + 1];
             // -0.0 is the neutral start of Rust's float `sum`, which this used to be.
             let mut out = vec![-0.0; rows * n_out];
-            for (x, y) in h.chunks(n_in).zip(out.chunks_mut(n_out)) {
-                for (&xk, column) in x.iter().zip(wt.chunks(n_out)) {
-                    y.iter_mut().zip(column).for_each(|(s, &w)| *s += w * xk);
-                }
-                for (s, &c) in y.iter_mut().zip(b) {
-                    *s = if i < last { (*s + c).tanh() } else { *s + c };
-                }
+            affine_rows(&h, wt, b, &mut out);
+            if i < last {
+                out.iter_mut().for_each(|s| *s = s.tanh());
             }
             h = out;
         }
         h
+    }
+}
+
+super::simd::widest_fn! {
+    /// `out += x · W + b` row by row, with `W` given as columns `[in × out]`: each output's sum
+    /// runs over the inputs in order, and the outputs of a row fill the vector lanes.
+    fn affine_rows(x: &[f64], columns: &[f64], bias: &[f64], out: &mut [f64]) {
+        let (n_in, n_out) = (columns.len() / bias.len(), bias.len());
+        for (x, y) in x.chunks(n_in).zip(out.chunks_mut(n_out)) {
+            for (&xk, column) in x.iter().zip(columns.chunks(n_out)) {
+                y.iter_mut().zip(column).for_each(|(s, &w)| *s += w * xk);
+            }
+            y.iter_mut().zip(bias).for_each(|(s, &c)| *s += c);
+        }
     }
 }
 

@@ -302,12 +302,16 @@ impl StackedForward {
                 // z = input · weightᵀ, then + bias (the order candle's ops add them in).
                 let mut z = gemm_new((b, n_o, n_in), input, (n_in, 1), weight, (1, n_in));
                 if i + 1 < layers {
-                    for row in z.chunks_mut(n_o) {
-                        row.iter_mut().zip(bias).for_each(|(v, &c)| *v = (*v + c).tanh());
-                    }
+                    super::simd::widest(|| {
+                        for row in z.chunks_mut(n_o) {
+                            row.iter_mut().zip(bias).for_each(|(v, &c)| *v = (*v + c).tanh());
+                        }
+                    });
                     hidden.push(z);
                 } else {
-                    out.extend(z.chunks(n_o).flat_map(|row| row.iter().zip(bias).map(|(&v, &c)| v + c)));
+                    super::simd::widest(|| {
+                        out.extend(z.chunks(n_o).flat_map(|row| row.iter().zip(bias).map(|(&v, &c)| v + c)))
+                    });
                 }
             }
             saved.push(hidden);
@@ -338,16 +342,18 @@ impl StackedForward {
                 let (gw, rest) = g[offsets[i]..offsets[i + 1]].split_at_mut(n_in * n_o);
                 // ∂W = δᵀ · input ([out, in]); ∂b = Σ_rows δ.
                 gemm((n_o, n_in, b), gw, (n_in, 1), false, &delta, (1, n_o), input, (n_in, 1));
-                for row in delta.chunks(n_o) {
-                    rest.iter_mut().zip(row).for_each(|(s, &d)| *s = *s + d);
-                }
+                super::simd::widest(|| {
+                    for row in delta.chunks(n_o) {
+                        rest.iter_mut().zip(row).for_each(|(s, &d)| *s = *s + d);
+                    }
+                });
                 if i == 0 {
                     break;
                 }
                 // δ_prev = (δ · W) ⊙ (1 − h²), with h the previous layer's tanh output.
                 let weight = &theta[offsets[i]..offsets[i] + n_in * n_o];
                 let mut prev = gemm_new((b, n_in, n_o), &delta, (n_o, 1), weight, (n_in, 1));
-                prev.iter_mut().zip(input).for_each(|(d, &h)| *d = *d * (T::ONE - h * h));
+                super::simd::widest(|| prev.iter_mut().zip(input).for_each(|(d, &h)| *d = *d * (T::ONE - h * h)));
                 delta = prev;
             }
         }
