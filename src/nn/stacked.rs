@@ -156,10 +156,13 @@ pub fn fused_forward(x: &Tensor, params: &Tensor, sizes: &[usize]) -> Result<Ten
 
 /// The floating-point types the fused op runs in: tanh is the fast f32 one in f32 (as in
 /// [`super::tanh`]) and libm's in f64.
-trait Float: Copy + Send + Sync + 'static + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> {
+pub trait Float: Copy + Send + Sync + 'static + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> {
     const ZERO: Self;
     const ONE: Self;
     fn tanh(self) -> Self;
+    /// Rounded as candle's `to_dtype` rounds.
+    fn from_f64(v: f64) -> Self;
+    fn to_f64(self) -> f64;
 }
 
 impl Float for f32 {
@@ -167,6 +170,12 @@ impl Float for f32 {
     const ONE: Self = 1.0;
     fn tanh(self) -> Self {
         tanh_f32(self)
+    }
+    fn from_f64(v: f64) -> Self {
+        v as f32
+    }
+    fn to_f64(self) -> f64 {
+        f64::from(self)
     }
 }
 
@@ -176,6 +185,21 @@ impl Float for f64 {
     fn tanh(self) -> Self {
         f64::tanh(self)
     }
+    fn from_f64(v: f64) -> Self {
+        v
+    }
+    fn to_f64(self) -> f64 {
+        self
+    }
+}
+
+/// One tanh MLP of layer sizes `sizes` (flat `params`, laid out as a particle) on rows `x`,
+/// outside candle: its outputs, and a function from their gradient to the parameters'. The
+/// arithmetic is the fused op's, so a step built on it is bit-identical to one through candle.
+pub fn mlp_forward<T: Float>(sizes: &[usize], x: &[T], params: &[T]) -> (Vec<T>, impl FnOnce(&[T]) -> Vec<T>) {
+    let op = StackedForward::new(sizes.to_vec(), 1);
+    let (out, hidden) = op.forward(x, params);
+    (out, move |grad_out: &[T]| op.backward(x, params, &hidden, grad_out))
 }
 
 /// `dst[m×n] (+)= lhs[m×k] · rhs[k×n]`, each given by its (row, column) strides.
