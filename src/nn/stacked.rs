@@ -202,32 +202,34 @@ pub fn mlp_forward<T: Float>(sizes: &[usize], x: &[T], params: &[T]) -> (Vec<T>,
     (out, move |grad_out: &[T]| op.backward(x, params, &hidden, grad_out))
 }
 
-/// `dst[m×n] (+)= lhs[m×k] · rhs[k×n]`, each given by its (row, column) strides.
-#[allow(clippy::too_many_arguments)]
-fn gemm<T: Float>(
+/// `dst = lhs[m×k] · rhs[k×n]`, `dst` row-major `[m×n]`, the inputs given by their (row, column)
+/// strides. The GEMM only writes `dst` (it is never read), so it need not be initialised.
+///
+/// # Safety
+///
+/// `dst` must be valid for writes of m×n values and must not alias the inputs.
+unsafe fn gemm_raw<T: Float>(
     (m, n, k): (usize, usize, usize),
-    dst: &mut [T],
-    dst_strides: (usize, usize),
-    accumulate: bool,
+    dst: *mut T,
     lhs: &[T],
     lhs_strides: (usize, usize),
     rhs: &[T],
     rhs_strides: (usize, usize),
 ) {
     let extent = |(rs, cs): (usize, usize), rows: usize, cols: usize| (rows - 1) * rs + (cols - 1) * cs + 1;
-    assert!(dst.len() >= extent(dst_strides, m, n));
+    assert!(m > 0 && n > 0 && k > 0);
     assert!(lhs.len() >= extent(lhs_strides, m, k) && rhs.len() >= extent(rhs_strides, k, n));
-    // SAFETY: the asserts above keep every access inside the three slices, and `dst` does not
-    // alias the inputs (it is borrowed mutably).
+    // SAFETY: the asserts keep every read inside `lhs` and `rhs`; the caller vouches for `dst`.
+    // With `read_dst = false` every element of `dst` is written once (k > 0).
     unsafe {
         gemm::gemm(
             m,
             n,
             k,
-            dst.as_mut_ptr(),
-            dst_strides.1 as isize,
-            dst_strides.0 as isize,
-            accumulate,
+            dst,
+            1,
+            n as isize,
+            false,
             lhs.as_ptr(),
             lhs_strides.1 as isize,
             lhs_strides.0 as isize,
@@ -244,45 +246,36 @@ fn gemm<T: Float>(
     }
 }
 
+/// `dst = lhs[m×k] · rhs[k×n]` into the row-major `[m×n]` slice `dst`.
+fn gemm_into<T: Float>(
+    dims: (usize, usize, usize),
+    dst: &mut [T],
+    lhs: &[T],
+    lhs_strides: (usize, usize),
+    rhs: &[T],
+    rhs_strides: (usize, usize),
+) {
+    assert!(dst.len() >= dims.0 * dims.1);
+    // SAFETY: `dst` holds m×n values and, borrowed mutably, aliases neither input.
+    unsafe { gemm_raw(dims, dst.as_mut_ptr(), lhs, lhs_strides, rhs, rhs_strides) }
+}
+
 /// `lhs[m×k] · rhs[k×n]` into a new row-major `[m×n]`, written by the GEMM without first
 /// being zeroed (a zeroing pass cost as much as the small GEMMs' packing).
 fn gemm_new<T: Float>(
-    (m, n, k): (usize, usize, usize),
+    dims: (usize, usize, usize),
     lhs: &[T],
     lhs_strides: (usize, usize),
     rhs: &[T],
     rhs_strides: (usize, usize),
 ) -> Vec<T> {
-    let extent = |(rs, cs): (usize, usize), rows: usize, cols: usize| (rows - 1) * rs + (cols - 1) * cs + 1;
-    assert!(m > 0 && n > 0 && k > 0);
-    assert!(lhs.len() >= extent(lhs_strides, m, k) && rhs.len() >= extent(rhs_strides, k, n));
-    let mut dst: Vec<T> = Vec::with_capacity(m * n);
-    // SAFETY: the asserts keep every read inside `lhs` and `rhs`; `dst` has room for m×n
-    // values at strides (n, 1), and with `read_dst = false` the GEMM only writes it, every
-    // element once (k > 0), before `set_len` exposes it.
+    let len = dims.0 * dims.1;
+    let mut dst: Vec<T> = Vec::with_capacity(len);
+    // SAFETY: `dst` has room for m×n values and is new, so it aliases neither input; the GEMM
+    // writes all of them before `set_len` exposes them.
     unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            dst.as_mut_ptr(),
-            1,
-            n as isize,
-            false,
-            lhs.as_ptr(),
-            lhs_strides.1 as isize,
-            lhs_strides.0 as isize,
-            rhs.as_ptr(),
-            rhs_strides.1 as isize,
-            rhs_strides.0 as isize,
-            T::ONE,
-            T::ONE,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        );
-        dst.set_len(m * n);
+        gemm_raw(dims, dst.as_mut_ptr(), lhs, lhs_strides, rhs, rhs_strides);
+        dst.set_len(len);
     }
     dst
 }
@@ -365,7 +358,7 @@ impl StackedForward {
                 let input: &[T] = if i == 0 { x } else { &hidden[k][i - 1] };
                 let (gw, rest) = g[offsets[i]..offsets[i + 1]].split_at_mut(n_in * n_o);
                 // ∂W = δᵀ · input ([out, in]); ∂b = Σ_rows δ.
-                gemm((n_o, n_in, b), gw, (n_in, 1), false, &delta, (1, n_o), input, (n_in, 1));
+                gemm_into((n_o, n_in, b), gw, &delta, (1, n_o), input, (n_in, 1));
                 super::simd::widest(|| {
                     for row in delta.chunks(n_o) {
                         rest.iter_mut().zip(row).for_each(|(s, &d)| *s = *s + d);
