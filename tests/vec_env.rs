@@ -1,6 +1,9 @@
 //! The vectorised env: auto-reset as independent envs would do it, and bit-identical rollouts
 //! whatever the number of workers.
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use zoo::envs::{Env, VecEnv, make, task_by_name};
@@ -14,13 +17,24 @@ fn actions(rows: usize, act_dim: usize, bound: f64, seed: u64) -> Vec<f64> {
 type Snapshot = (Vec<f64>, Vec<f64>, Vec<(f64, bool, bool, Option<(f64, usize)>)>);
 
 fn rollout(env: &str, n: usize, workers: usize, steps: usize) -> Vec<Snapshot> {
+    rollout_switching(env, n, workers, steps, None)
+}
+
+/// As [`rollout`]; with `solo_until = Some(t)`, the calling thread steps every env alone for the
+/// first t steps (as beside the trainer's SVGD thread), and the helpers join in after that.
+fn rollout_switching(env: &str, n: usize, workers: usize, steps: usize, solo_until: Option<usize>) -> Vec<Snapshot> {
     let task = task_by_name(env).unwrap();
     let mut vec_env = VecEnv::new(task, n, workers, 42).unwrap();
     assert_eq!(vec_env.num_workers(), workers.min(n));
+    let busy = Arc::new(AtomicBool::new(solo_until.is_some()));
+    vec_env.solo_while(solo_until.map(|_| busy.clone()));
     let act_dim = task.spec().act_dim;
     let all = actions(steps * n, act_dim, 1.0, 9);
     let mut out = Vec::new();
-    for batch in all.chunks(n * act_dim) {
+    for (t, batch) in all.chunks(n * act_dim).enumerate() {
+        if solo_until == Some(t) {
+            busy.store(false, Ordering::Release);
+        }
         let steps = vec_env.step(batch).unwrap().to_vec();
         let flags = steps.iter().map(|s| (s.reward, s.terminated, s.truncated, s.episode)).collect();
         let done_final: Vec<f64> = steps
@@ -42,6 +56,9 @@ fn rollouts_are_bit_identical_for_any_number_of_workers() {
             let many = rollout(env, 5, workers, 300);
             assert!(one == many, "{env}: {workers} workers diverge from 1");
         }
+        // Solo beside another thread for a while, then with the helpers: still the same.
+        let switched = rollout_switching(env, 5, 3, 300, Some(137));
+        assert!(one == switched, "{env}: a rollout that takes the helpers back mid-way diverges");
         let episodes: usize = one.iter().map(|(_, _, f)| f.iter().filter(|x| x.3.is_some()).count()).sum();
         assert!(episodes > 5, "{env}: the rollout should cross several auto-resets, saw {episodes}");
     }

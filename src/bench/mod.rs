@@ -2,6 +2,7 @@
 //! same run (these machines are shared and noisy, so only same-run ratios mean much).
 
 pub mod env;
+pub mod gemm;
 pub mod iteration;
 pub mod serve;
 pub mod svgd;

@@ -23,6 +23,8 @@ pub enum BenchCommand {
     /// One SVGD step of K batched particles (fused op) against candle's own ops and K separate
     /// gradient computations.
     Svgd(BenchSvgdArgs),
+    /// The discriminator's GEMMs at one SVGD step's shapes: our f32 kernel against the gemm crate.
+    Gemm(BenchGemmArgs),
     /// /act requests per second and latency on loopback, batch 1 and 64, concurrent clients.
     Serve(BenchServeArgs),
 }
@@ -37,6 +39,19 @@ pub struct BenchServeArgs {
     /// Seconds of load per batch size.
     #[arg(long, default_value_t = 3.0)]
     seconds: f64,
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+pub struct BenchGemmArgs {
+    #[arg(long, default_value = "hopper")]
+    env: String,
+    /// Agent pairs (and as many expert pairs) per step.
+    #[arg(long, default_value_t = 1000)]
+    pairs: usize,
+    #[arg(long, default_value_t = 21)]
+    repeats: usize,
     #[arg(long)]
     json: bool,
 }
@@ -113,6 +128,7 @@ pub fn run(command: BenchCommand) -> Result<ExitCode> {
     match command {
         BenchCommand::Serve(args) => serve(args),
         BenchCommand::Svgd(args) => svgd(args),
+        BenchCommand::Gemm(args) => gemm(args),
         BenchCommand::Iteration(args) => iteration(args),
         BenchCommand::Trpo(args) => trpo(args),
         BenchCommand::Env(args) => env(args),
@@ -152,6 +168,39 @@ fn svgd(args: BenchSvgdArgs) -> Result<ExitCode> {
         "  K separate grads    {:>8.1} ms  ({:.2}x the batched step)",
         1e3 * b.separate_grads_s,
         b.ratio_separate_to_batched
+    );
+    print_json(args.json, &b)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn gemm(args: BenchGemmArgs) -> Result<ExitCode> {
+    let spec = envs::task_by_name(&args.env)?.spec();
+    anyhow::ensure!(args.pairs >= 1, "--pairs must be at least 1");
+    let mut sizes = vec![spec.obs_dim + spec.act_dim];
+    sizes.extend(zoo::imitation::discriminator::DiscConfig::default().hidden);
+    sizes.push(1);
+    let b = zoo::bench::gemm::bench_gemm(&sizes, 2 * args.pairs, args.repeats.max(1));
+    println!("{}: one discriminator particle's GEMMs, {} rows, f32, median of {} runs:", spec.id, b.rows, args.repeats);
+    for s in &b.shapes {
+        println!(
+            "  {:<22} {:>5}x{:<5}x{:>5}  {:>7.3} ms {:>6.1} GFLOP/s ({})  gemm crate {:>7.3} ms {:>6.1} GFLOP/s  {:.2}x",
+            s.what,
+            s.m,
+            s.n,
+            s.k,
+            1e3 * s.ours_s,
+            s.ours_gflops,
+            s.kernel,
+            1e3 * s.crate_s,
+            s.crate_gflops,
+            s.speedup
+        );
+    }
+    println!(
+        "  all                    {:.3} ms against the gemm crate's {:.3} ms: {:.2}x",
+        1e3 * b.ours_total_s,
+        1e3 * b.crate_total_s,
+        b.speedup
     );
     print_json(args.json, &b)?;
     Ok(ExitCode::SUCCESS)

@@ -130,8 +130,8 @@ pub struct VecEnv {
     obs: Vec<f64>,
     final_obs: Vec<f64>,
     steps: Vec<VecStep>,
-    /// Step every env on the calling thread, leaving the helpers parked.
-    solo: bool,
+    /// While this holds true, step every env on the calling thread, leaving the helpers parked.
+    solo_while: Option<Arc<AtomicBool>>,
 }
 
 impl VecEnv {
@@ -187,7 +187,7 @@ impl VecEnv {
             obs: vec![0.0; n * obs_dim],
             final_obs: vec![0.0; n * obs_dim],
             steps: vec![VecStep::default(); n],
-            solo: false,
+            solo_while: None,
         };
         vec_env.gather()?;
         Ok(vec_env)
@@ -201,11 +201,12 @@ impl VecEnv {
         self.num_envs
     }
 
-    /// While `solo`, the calling thread steps every env itself and the helpers stay parked: for
-    /// when another thread already has the other cores (the trainer's SVGD steps), where
-    /// lockstep helpers would only wait on each other. The results are the same either way.
-    pub fn set_solo(&mut self, solo: bool) {
-        self.solo = solo;
+    /// While `busy` holds true, the calling thread steps every env itself and the helpers stay
+    /// parked: for when another thread has the other cores (the trainer's SVGD steps), where
+    /// lockstep helpers would only wait on each other. Once it turns false, the helpers take
+    /// their chunks again from the next step on. The results are the same either way.
+    pub fn solo_while(&mut self, busy: Option<Arc<AtomicBool>>) {
+        self.solo_while = busy;
     }
 
     /// Worker threads, the calling thread included.
@@ -283,7 +284,8 @@ impl VecEnv {
             chunk.actions.copy_from_slice(&actions[offset..offset + len]);
             offset += len;
         }
-        if self.solo || self.helpers.is_empty() {
+        let solo = self.solo_while.as_ref().is_some_and(|busy| busy.load(Ordering::Acquire));
+        if solo || self.helpers.is_empty() {
             for k in 0..shared.chunks.len() {
                 shared.chunk(k).run(act_dim, self.spec.obs_dim);
             }

@@ -18,6 +18,8 @@
 
 use std::io::Write;
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
@@ -235,6 +237,15 @@ pub enum Lookahead {
 }
 
 /// Where the sampler stands: every env's state and the action noise's stream.
+/// Clears its flag when dropped, however the scope that holds it ends.
+struct ClearOnDrop<'a>(&'a AtomicBool);
+
+impl Drop for ClearOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.store(false, Ordering::Release);
+    }
+}
+
 struct SamplerState {
     envs: Vec<(EnvSnapshot, f64, usize)>,
     rng: ChaCha8Rng,
@@ -315,8 +326,11 @@ impl Trainer {
             };
         let (agent, rng, sampler) = (&mut self.agent, &mut self.rng, &mut self.sampler);
         let (disc, disc_rng, expert, config) = (&mut self.disc, &mut self.disc_rng, &self.expert, &self.config);
+        // Set while the SVGD thread runs, so that the next rollout leaves it its core until then.
+        let svgd_busy = Arc::new(AtomicBool::new(true));
         let (update, ahead, disc_result) = std::thread::scope(|scope| {
             let svgd = scope.spawn(|| -> Result<(DiscStats, f64)> {
+                let _done = ClearOnDrop(&svgd_busy);
                 let start = Instant::now();
                 let agent_pairs = Pairs {
                     obs: &rollout.obs,
@@ -343,10 +357,10 @@ impl Trainer {
             let ahead = match (&update, look_ahead) {
                 (Ok(_), true) => Some((|| -> Result<(Rollout, SamplerState)> {
                     let before = SamplerState { envs: sampler.vec_env.snapshots(), rng: sampler.rng().clone() };
-                    // The SVGD thread has a core; the envs step on this one alone.
-                    sampler.vec_env.set_solo(true);
+                    // While the SVGD thread has a core, the envs step on this one alone.
+                    sampler.vec_env.solo_while(Some(svgd_busy.clone()));
                     let next = sampler.collect(&agent.policy_weights()?, &agent.obs_norm, config.batch);
-                    sampler.vec_env.set_solo(false);
+                    sampler.vec_env.solo_while(None);
                     Ok((next?, before))
                 })()),
                 _ => None,

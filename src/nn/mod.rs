@@ -7,6 +7,7 @@
 
 pub mod adam;
 pub mod inference;
+pub mod matmul;
 pub mod mlp;
 pub mod normalizer;
 pub mod params;

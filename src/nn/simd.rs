@@ -3,7 +3,7 @@
 //!
 //! Only lane width changes: every element sees the same IEEE operations in the same order
 //! (Rust never fuses a multiply and an add on its own), so results are bit-identical to the
-//! baseline build's. GEMMs dispatch by themselves (the `gemm` crate).
+//! baseline build's. The stacked MLP's GEMMs dispatch in `super::matmul`.
 
 /// Runs `f`, compiled with AVX-512 or AVX2 where this CPU has them.
 #[inline(always)]

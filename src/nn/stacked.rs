@@ -17,6 +17,7 @@ use candle_core::backprop::GradStore;
 use candle_core::{CpuStorage, CustomOp2, DType, Layout, Result, Shape, Tensor, Var};
 use rand::Rng;
 
+use super::matmul::{Kernel, gemm_into, gemm_new};
 use super::tanh::tanh_f32;
 use super::{DEVICE, Linear, to_f64};
 
@@ -202,84 +203,6 @@ pub fn mlp_forward<T: Float>(sizes: &[usize], x: &[T], params: &[T]) -> (Vec<T>,
     (out, move |grad_out: &[T]| op.backward(x, params, &hidden, grad_out))
 }
 
-/// `dst = lhs[m×k] · rhs[k×n]`, `dst` row-major `[m×n]`, the inputs given by their (row, column)
-/// strides. The GEMM only writes `dst` (it is never read), so it need not be initialised.
-///
-/// # Safety
-///
-/// `dst` must be valid for writes of m×n values and must not alias the inputs.
-unsafe fn gemm_raw<T: Float>(
-    (m, n, k): (usize, usize, usize),
-    dst: *mut T,
-    lhs: &[T],
-    lhs_strides: (usize, usize),
-    rhs: &[T],
-    rhs_strides: (usize, usize),
-) {
-    let extent = |(rs, cs): (usize, usize), rows: usize, cols: usize| (rows - 1) * rs + (cols - 1) * cs + 1;
-    assert!(m > 0 && n > 0 && k > 0);
-    assert!(lhs.len() >= extent(lhs_strides, m, k) && rhs.len() >= extent(rhs_strides, k, n));
-    // SAFETY: the asserts keep every read inside `lhs` and `rhs`; the caller vouches for `dst`.
-    // With `read_dst = false` every element of `dst` is written once (k > 0).
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            dst,
-            1,
-            n as isize,
-            false,
-            lhs.as_ptr(),
-            lhs_strides.1 as isize,
-            lhs_strides.0 as isize,
-            rhs.as_ptr(),
-            rhs_strides.1 as isize,
-            rhs_strides.0 as isize,
-            T::ONE,
-            T::ONE,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        )
-    }
-}
-
-/// `dst = lhs[m×k] · rhs[k×n]` into the row-major `[m×n]` slice `dst`.
-fn gemm_into<T: Float>(
-    dims: (usize, usize, usize),
-    dst: &mut [T],
-    lhs: &[T],
-    lhs_strides: (usize, usize),
-    rhs: &[T],
-    rhs_strides: (usize, usize),
-) {
-    assert!(dst.len() >= dims.0 * dims.1);
-    // SAFETY: `dst` holds m×n values and, borrowed mutably, aliases neither input.
-    unsafe { gemm_raw(dims, dst.as_mut_ptr(), lhs, lhs_strides, rhs, rhs_strides) }
-}
-
-/// `lhs[m×k] · rhs[k×n]` into a new row-major `[m×n]`, written by the GEMM without first
-/// being zeroed (a zeroing pass cost as much as the small GEMMs' packing).
-fn gemm_new<T: Float>(
-    dims: (usize, usize, usize),
-    lhs: &[T],
-    lhs_strides: (usize, usize),
-    rhs: &[T],
-    rhs_strides: (usize, usize),
-) -> Vec<T> {
-    let len = dims.0 * dims.1;
-    let mut dst: Vec<T> = Vec::with_capacity(len);
-    // SAFETY: `dst` has room for m×n values and is new, so it aliases neither input; the GEMM
-    // writes all of them before `set_len` exposes them.
-    unsafe {
-        gemm_raw(dims, dst.as_mut_ptr(), lhs, lhs_strides, rhs, rhs_strides);
-        dst.set_len(len);
-    }
-    dst
-}
-
 /// Each layer's activations of every particle, kept from the forward pass for the backward.
 enum Activations {
     F32(Vec<Vec<Vec<f32>>>),
@@ -317,7 +240,7 @@ impl StackedForward {
                 offset += n_in * n_o + n_o;
                 let input: &[T] = if i == 0 { x } else { &hidden[i - 1] };
                 // z = input · weightᵀ, then + bias (the order candle's ops add them in).
-                let mut z = gemm_new((b, n_o, n_in), input, (n_in, 1), weight, (1, n_in));
+                let mut z = gemm_new(Kernel::Auto, (b, n_o, n_in), input, (n_in, 1), weight, (1, n_in));
                 if i + 1 < layers {
                     super::simd::widest(|| {
                         for row in z.chunks_mut(n_o) {
@@ -369,7 +292,7 @@ impl StackedForward {
                 }
                 // δ_prev = (δ · W) ⊙ (1 − h²), with h the previous layer's tanh output.
                 let weight = &theta[offsets[i]..offsets[i] + n_in * n_o];
-                let mut prev = gemm_new((b, n_in, n_o), &delta, (n_o, 1), weight, (n_in, 1));
+                let mut prev = gemm_new(Kernel::Auto, (b, n_in, n_o), &delta, (n_o, 1), weight, (n_in, 1));
                 super::simd::widest(|| prev.iter_mut().zip(input).for_each(|(d, &h)| *d = *d * (T::ONE - h * h)));
                 delta = prev;
             }
