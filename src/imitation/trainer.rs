@@ -236,7 +236,6 @@ pub enum Lookahead {
     WhenSvgdIsLonger,
 }
 
-/// Where the sampler stands: every env's state and the action noise's stream.
 /// Clears its flag when dropped, however the scope that holds it ends.
 struct ClearOnDrop<'a>(&'a AtomicBool);
 
@@ -246,6 +245,7 @@ impl Drop for ClearOnDrop<'_> {
     }
 }
 
+/// Where the sampler stands: every env's state and the action noise's stream.
 struct SamplerState {
     envs: Vec<(EnvSnapshot, f64, usize)>,
     rng: ChaCha8Rng,
