@@ -6,7 +6,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use super::{median, time};
-use crate::nn::matmul::{Kernel, gemm_new};
+use crate::nn::matmul::{Kernel, gemm_new, strided_len};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct GemmShape {
@@ -49,8 +49,8 @@ pub fn bench_gemm(sizes: &[usize], rows: usize, repeats: usize) -> GemmBench {
             products.push((format!("layer {i} input grad"), (rows, n_in, n_o), (n_o, 1), (n_in, 1)));
         }
         for (what, (m, n, k), ls, rs) in products {
-            let lhs: Vec<f32> = (0..(m - 1) * ls.0 + (k - 1) * ls.1 + 1).map(|_| rng.random_range(-1.0..1.0)).collect();
-            let rhs: Vec<f32> = (0..(k - 1) * rs.0 + (n - 1) * rs.1 + 1).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let lhs: Vec<f32> = (0..strided_len(ls, m, k)).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let rhs: Vec<f32> = (0..strided_len(rs, k, n)).map(|_| rng.random_range(-1.0..1.0)).collect();
             let (mut ours, mut theirs) = (Vec::new(), Vec::new());
             for _ in 0..repeats + 1 {
                 ours.push(time(|| gemm_new(Kernel::Auto, (m, n, k), &lhs, ls, &rhs, rs)).1);

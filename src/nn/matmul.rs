@@ -51,6 +51,11 @@ impl Kernel {
     }
 }
 
+/// How many values a `rows × cols` matrix at (row, column) `strides` spans.
+pub fn strided_len((row_stride, col_stride): (usize, usize), rows: usize, cols: usize) -> usize {
+    (rows - 1) * row_stride + (cols - 1) * col_stride + 1
+}
+
 /// `dst = lhs[m×k] · rhs[k×n]`, `dst` row-major `[m×n]`, the inputs given by their (row, column)
 /// strides. The GEMM only writes `dst` (it is never read), so it need not be initialised.
 ///
@@ -66,9 +71,8 @@ unsafe fn gemm_raw<T: Float>(
     rhs: &[T],
     rhs_strides: (usize, usize),
 ) {
-    let extent = |(rs, cs): (usize, usize), rows: usize, cols: usize| (rows - 1) * rs + (cols - 1) * cs + 1;
     assert!(m > 0 && n > 0 && k > 0);
-    assert!(lhs.len() >= extent(lhs_strides, m, k) && rhs.len() >= extent(rhs_strides, k, n));
+    assert!(lhs.len() >= strided_len(lhs_strides, m, k) && rhs.len() >= strided_len(rhs_strides, k, n));
     match kernel.resolve::<T>((m, n, k)) {
         #[cfg(target_arch = "x86_64")]
         Kernel::Avx512 => {
@@ -354,8 +358,8 @@ mod tests {
         }
         let mut checked = 0;
         for ((m, n, k), ls, rs) in shapes {
-            let lhs: Vec<f32> = (0..(m - 1) * ls.0 + (k - 1) * ls.1 + 1).map(|_| rng.random_range(-1.0..1.0)).collect();
-            let rhs: Vec<f32> = (0..(k - 1) * rs.0 + (n - 1) * rs.1 + 1).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let lhs: Vec<f32> = (0..strided_len(ls, m, k)).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let rhs: Vec<f32> = (0..strided_len(rs, k, n)).map(|_| rng.random_range(-1.0..1.0)).collect();
             let ours = gemm_new(Kernel::Avx512, (m, n, k), &lhs, ls, &rhs, rs);
             let reference = gemm_new(Kernel::GemmCrate, (m, n, k), &lhs, ls, &rhs, rs);
             let differ = ours.iter().zip(&reference).filter(|(a, b)| a.to_bits() != b.to_bits()).count();
