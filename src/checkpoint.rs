@@ -146,8 +146,21 @@ impl Checkpoint {
         Self::from_bytes_as(&bytes, &shown, format)
     }
 
-    /// The tensor `name`, checked to have `len` elements.
+    /// The tensor `name`, checked to have `len` elements, all finite.
     pub fn tensor(&self, name: &str, len: usize, path: &str) -> Result<&[f64], CheckpointError> {
+        let t = self.values(name, len, path)?;
+        if let Some(i) = t.iter().position(|v| !v.is_finite()) {
+            return Err(CheckpointError::Mismatch {
+                path: path.into(),
+                reason: format!("tensor {name} holds a non-finite value at {i}"),
+            });
+        }
+        Ok(t)
+    }
+
+    /// The tensor `name`, checked to have `len` elements (for callers that check the values
+    /// themselves, to say more about a bad one than its index).
+    pub fn values(&self, name: &str, len: usize, path: &str) -> Result<&[f64], CheckpointError> {
         let t = self.tensors.get(name).ok_or_else(|| CheckpointError::Mismatch {
             path: path.into(),
             reason: format!("tensor {name} is missing"),
@@ -158,14 +171,15 @@ impl Checkpoint {
                 reason: format!("tensor {name} has {} elements, expected {len}", t.data.len()),
             });
         }
-        if let Some(i) = t.data.iter().position(|v| !v.is_finite()) {
-            return Err(CheckpointError::Mismatch {
-                path: path.into(),
-                reason: format!("tensor {name} holds a non-finite value at {i}"),
-            });
-        }
         Ok(&t.data)
     }
+}
+
+/// A name part no other writer uses at the same moment: this host, this pid and a random word.
+/// The pid alone collides across the hosts that share a filesystem, and across PID namespaces
+/// (containers) on one host.
+pub fn unique_suffix() -> String {
+    format!("{}-{}-{:016x}", crate::run::hostname(), std::process::id(), rand::random::<u64>())
 }
 
 /// Writes `bytes` to `path` so that readers see the old file or the whole new one, never a part:
@@ -175,7 +189,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir)?;
     let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp: PathBuf = dir.join(format!(".{file_name}.tmp-{}", std::process::id()));
+    let tmp: PathBuf = dir.join(format!(".{file_name}.tmp-{}", unique_suffix()));
     let result = (|| {
         let mut f = File::create(&tmp)?;
         f.write_all(bytes)?;

@@ -22,6 +22,22 @@ pub struct PolicyActor {
     pub norm: RunningNorm,
 }
 
+impl PolicyActor {
+    /// The task and policy (in F64, with its normaliser) of a checkpoint, an expert's or an
+    /// imitator's; `shown` names it in errors.
+    pub fn from_checkpoint(
+        checkpoint: &crate::checkpoint::Checkpoint,
+        shown: &str,
+    ) -> anyhow::Result<(&'static dyn crate::envs::Task, Self)> {
+        let env = checkpoint.meta("env").ok_or_else(|| anyhow::anyhow!("{shown}: no env in its metadata"))?;
+        let task = crate::envs::task_by_name(env)?;
+        let spec = task.spec();
+        let agent =
+            crate::rl::Agent::read_from(checkpoint, spec.obs_dim, spec.act_dim, candle_core::DType::F64, shown)?;
+        Ok((task, Self { policy: agent.policy_weights()?, norm: agent.obs_norm }))
+    }
+}
+
 impl Actor for PolicyActor {
     fn act(&self, obs: &[f64], noise: Option<&mut ChaCha8Rng>) -> Result<Vec<f64>, String> {
         let (mean, log_std) = self.policy.dist(&self.norm.normalize(obs));

@@ -4,14 +4,13 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result, anyhow};
+use anyhow::{Context, Result};
 use candle_core::DType;
 
 use crate::checkpoint::Checkpoint;
 use crate::envs::Task;
 use crate::eval::PolicyActor;
 use crate::imitation::discriminator::{DiscConfig, Discriminator};
-use crate::rl::Agent;
 
 pub struct LoadedModel {
     pub task: &'static dyn Task,
@@ -30,11 +29,8 @@ impl LoadedModel {
 
     /// `shown` names the checkpoint in errors.
     pub fn from_checkpoint(checkpoint: Checkpoint, shown: &str) -> Result<Self> {
-        let env = checkpoint.meta("env").ok_or_else(|| anyhow!("{shown}: no env in its metadata"))?;
-        let task = crate::envs::task_by_name(env)?;
+        let (task, actor) = PolicyActor::from_checkpoint(&checkpoint, shown)?;
         let spec = task.spec();
-        let agent = Agent::read_from(&checkpoint, spec.obs_dim, spec.act_dim, DType::F64, shown)?;
-        let actor = PolicyActor { policy: agent.policy_weights()?, norm: agent.obs_norm };
         // Imitation checkpoints carry their training config, whose `disc` part builds the
         // particles; experts have neither.
         let disc = match checkpoint.meta("config") {

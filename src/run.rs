@@ -12,7 +12,7 @@ use std::fs::File;
 use std::io::{Read, Seek, Write};
 use std::os::fd::AsRawFd;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicI32, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -24,13 +24,19 @@ pub const EXIT_BUSY: u8 = 75;
 pub enum RunError {
     #[error(
         "{dir} is in use by another zoo process{}; wait for it to finish or stop it (kill -TERM), then resume",
-        pid.map(|p| format!(" (pid {p})")).unwrap_or_default()
+        holder.as_ref().map(|h| format!(" ({h})")).unwrap_or_default()
     )]
-    Busy { dir: String, pid: Option<u32> },
+    Busy { dir: String, holder: Option<LockHolder> },
     #[error("stopped by {} at iteration {iteration}; `--resume` continues it", signal_name(*signal))]
     Stopped { signal: i32, iteration: usize },
     #[error("cannot lock {dir}: {source}")]
     Lock { dir: String, source: std::io::Error },
+    #[error(
+        "cannot lock {dir}: its filesystem does not support flock ({source}). On Lustre, mount with -o flock \
+         (-o localflock locks on one node only); on NFS, locks need a running lock manager (nolock disables \
+         them). Or put the run folder on a local disk"
+    )]
+    LockUnsupported { dir: String, source: std::io::Error },
     #[error("stopped by {}: {stopped} runs were stopped with their checkpoints written; run the same command again to resume them", signal_name(*signal))]
     GridStopped { signal: i32, stopped: usize },
 }
@@ -41,8 +47,48 @@ impl RunError {
         match self {
             RunError::Busy { .. } => EXIT_BUSY,
             RunError::Stopped { signal, .. } | RunError::GridStopped { signal, .. } => 128 + *signal as u8,
-            RunError::Lock { .. } => 1,
+            RunError::Lock { .. } | RunError::LockUnsupported { .. } => 1,
         }
+    }
+}
+
+/// Who holds a run folder's lock, as its `.lock` file says: `host:pid` (a bare pid in folders
+/// locked before the host was written). On a shared filesystem the pid alone would not say
+/// which machine to look on.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LockHolder {
+    pub host: Option<String>,
+    pub pid: u32,
+}
+
+impl LockHolder {
+    fn parse(text: &str) -> Option<Self> {
+        let text = text.trim();
+        match text.rsplit_once(':') {
+            Some((host, pid)) => Some(Self { host: Some(host.to_string()), pid: pid.parse().ok()? }),
+            None => Some(Self { host: None, pid: text.parse().ok()? }),
+        }
+    }
+}
+
+impl std::fmt::Display for LockHolder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match &self.host {
+            Some(host) => write!(f, "pid {} on {host}", self.pid),
+            None => write!(f, "pid {}", self.pid),
+        }
+    }
+}
+
+/// This machine's name (`gethostname`), or `localhost` if it has none.
+pub fn hostname() -> String {
+    let mut buf = [0u8; 256];
+    // SAFETY: gethostname writes at most buf.len() bytes into buf.
+    let ok = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) } == 0;
+    let len = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+    match std::str::from_utf8(&buf[..len]) {
+        Ok(name) if ok && !name.is_empty() => name.to_string(),
+        _ => "localhost".to_string(),
     }
 }
 
@@ -57,6 +103,10 @@ fn signal_name(signal: i32) -> &'static str {
 
 /// An exclusive `flock` on `<dir>/.lock`, held as long as this value lives. The kernel drops it
 /// when the process dies, however it dies, so a killed run never leaves a stale lock.
+///
+/// On shared filesystems: NFS (v4, or v3 with a lock manager) turns `flock` into a POSIX byte
+/// lock that other clients see; Lustre supports it only when mounted with `-o flock`, and
+/// otherwise fails with ENOSYS, which [`RunError::LockUnsupported`] explains.
 pub struct RunLock {
     _file: File,
 }
@@ -76,28 +126,34 @@ impl RunLock {
         // SAFETY: flock on a file descriptor this function owns.
         if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
             let err = std::io::Error::last_os_error();
-            if err.raw_os_error() == Some(libc::EWOULDBLOCK) {
-                let mut text = String::new();
-                let _ = file.read_to_string(&mut text);
-                return Err(RunError::Busy { dir: shown, pid: text.trim().parse().ok() });
-            }
-            return Err(lock_err(err));
+            return Err(match err.raw_os_error() {
+                Some(libc::EWOULDBLOCK) => {
+                    let mut text = String::new();
+                    let _ = file.read_to_string(&mut text);
+                    RunError::Busy { dir: shown, holder: LockHolder::parse(&text) }
+                }
+                Some(libc::ENOSYS | libc::EOPNOTSUPP | libc::ENOLCK) => {
+                    RunError::LockUnsupported { dir: shown, source: err }
+                }
+                _ => lock_err(err),
+            });
         }
         file.set_len(0)
             .and_then(|()| file.rewind())
-            .and_then(|()| writeln!(file, "{}", std::process::id()))
+            .and_then(|()| writeln!(file, "{}:{}", hostname(), std::process::id()))
             .map_err(lock_err)?;
         Ok(Self { _file: file })
     }
 }
 
-/// The signal that asked this process to stop (0: none yet).
-static STOP: AtomicI32 = AtomicI32::new(0);
-/// When it came, in milliseconds of the monotonic clock.
-static STOP_AT_MS: AtomicU64 = AtomicU64::new(0);
+/// The stop request, packed so that the signal and its time are set together (a handler that
+/// set one and then the other could be interrupted between them): the signal in the low 8 bits,
+/// the milliseconds of the monotonic clock when it came above them. 0: no request yet.
+static STOP: AtomicU64 = AtomicU64::new(0);
 
 /// A signal within this long of the first is the same request, delivered twice: Slurm signals
-/// every process of a job, and a grid passes the signal on to its runs as well.
+/// every process of a job, a grid passes the signal on to its runs, and systemd kills a unit's
+/// main process before the rest of its cgroup.
 const SAME_REQUEST_MS: u64 = 1000;
 
 fn monotonic_ms() -> u64 {
@@ -107,27 +163,74 @@ fn monotonic_ms() -> u64 {
     t.tv_sec as u64 * 1000 + t.tv_nsec as u64 / 1_000_000
 }
 
+/// Records a stop request by `signal` at `now_ms` unless one is recorded already; returns the
+/// time of the request already recorded, if there was one.
+fn request_stop(signal: libc::c_int, now_ms: u64) -> Option<u64> {
+    let packed = (now_ms << 8) | (signal as u64 & 0xff);
+    match STOP.compare_exchange(0, packed, Ordering::SeqCst, Ordering::SeqCst) {
+        Ok(_) => None,
+        Err(first) => Some(first >> 8),
+    }
+}
+
+/// Whether the process is somewhere that honours a stop request (see [`clean_stop_section`]).
+static HONOURING: AtomicUsize = AtomicUsize::new(0);
+
+/// Ends the process as `signal`'s default action would.
+fn die_by(signal: libc::c_int) {
+    // SAFETY: signal and raise are async-signal-safe.
+    unsafe {
+        libc::signal(signal, libc::SIG_DFL);
+        libc::raise(signal);
+    }
+}
+
 extern "C" fn on_stop_signal(signal: libc::c_int) {
     let now = monotonic_ms();
-    if STOP.compare_exchange(0, signal, Ordering::SeqCst, Ordering::SeqCst).is_ok() {
-        STOP_AT_MS.store(now, Ordering::SeqCst);
-    } else if now.saturating_sub(STOP_AT_MS.load(Ordering::SeqCst)) >= SAME_REQUEST_MS {
+    if HONOURING.load(Ordering::SeqCst) == 0 {
+        // Nothing here would look at the request: stop now, as without a handler.
+        die_by(signal);
+    }
+    if let Some(first) = request_stop(signal, now)
+        && now.saturating_sub(first) >= SAME_REQUEST_MS
+    {
         // A second request ends the process as the default action would.
-        // SAFETY: signal and raise are async-signal-safe.
-        unsafe {
-            libc::signal(signal, libc::SIG_DFL);
-            libc::raise(signal);
-        }
+        die_by(signal);
     }
 }
 
 /// What a grid's child gets when the grid dies ([`run_child`]). The kernel may deliver it more
 /// than once (once per thread of the dying parent that the child is handed to), so it only ever
-/// asks for a clean stop, however often it comes.
+/// asks for a clean stop, however often it comes. Its time counts as the first request's, so a
+/// SIGTERM right after it (systemd's order: the grid first, then the rest of the cgroup) is the
+/// same request.
 pub const PARENT_DIED: libc::c_int = libc::SIGUSR1;
 
 extern "C" fn on_parent_died(signal: libc::c_int) {
-    let _ = STOP.compare_exchange(0, signal, Ordering::SeqCst, Ordering::SeqCst);
+    let now = monotonic_ms();
+    if HONOURING.load(Ordering::SeqCst) == 0 {
+        // Outside a section that stops cleanly, an orphan has nothing to save: end it, as the
+        // grid's own SIGTERM would.
+        die_by(libc::SIGTERM);
+    }
+    let _ = request_stop(signal, now);
+}
+
+/// While the guard lives, a stop signal asks for a clean stop, which the code inside looks for
+/// ([`stop_requested`]). Outside every such section, the first stop signal ends the process at
+/// once, as it would without a handler: loading data, building a trainer, rebuilding
+/// demonstrations and behaviour cloning have nothing to save, and must not ignore Ctrl-C.
+pub struct CleanStopSection(());
+
+pub fn clean_stop_section() -> CleanStopSection {
+    HONOURING.fetch_add(1, Ordering::SeqCst);
+    CleanStopSection(())
+}
+
+impl Drop for CleanStopSection {
+    fn drop(&mut self) {
+        HONOURING.fetch_sub(1, Ordering::SeqCst);
+    }
 }
 
 /// Makes SIGTERM and SIGINT ask for a clean stop (see the module's notes), and
@@ -146,7 +249,7 @@ pub fn stop_on_signals() {
 pub fn stop_requested() -> Option<i32> {
     match STOP.load(Ordering::SeqCst) {
         0 => None,
-        s => Some(s),
+        packed => Some((packed & 0xff) as i32),
     }
 }
 
@@ -165,7 +268,8 @@ pub fn run_child(program: &Path) -> std::process::Command {
             }
             // The grid died before the death signal was armed: do not start an orphan.
             if libc::getppid() != parent {
-                return Err(std::io::Error::other("the grid ended before its run started"));
+                // (No allocation between fork and exec: an error from a raw errno.)
+                return Err(std::io::Error::from_raw_os_error(libc::ESRCH));
             }
             Ok(())
         });
@@ -190,6 +294,27 @@ pub fn wait_passing_stop(child: &mut std::process::Child) -> std::io::Result<std
     }
 }
 
+/// Runs a command to its end, as [`std::process::Command::output`] does, passing a stop request
+/// on to it as [`wait_passing_stop`] does.
+pub fn output_passing_stop(command: &mut std::process::Command) -> std::io::Result<std::process::Output> {
+    use std::process::Stdio;
+    let mut child = command.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn()?;
+    let read = |pipe: Option<Box<dyn Read + Send>>| {
+        std::thread::spawn(move || {
+            let mut bytes = Vec::new();
+            if let Some(mut pipe) = pipe {
+                let _ = pipe.read_to_end(&mut bytes);
+            }
+            bytes
+        })
+    };
+    let stdout = read(child.stdout.take().map(|p| Box::new(p) as Box<dyn Read + Send>));
+    let stderr = read(child.stderr.take().map(|p| Box::new(p) as Box<dyn Read + Send>));
+    let status = wait_passing_stop(&mut child)?;
+    let join = |h: std::thread::JoinHandle<Vec<u8>>| h.join().unwrap_or_default();
+    Ok(std::process::Output { status, stdout: join(stdout), stderr: join(stderr) })
+}
+
 /// `<dir>/ckpt-<iteration>.safetensors`: a checkpoint kept for the learning curve.
 pub fn checkpoint_path(dir: &Path, iteration: usize) -> PathBuf {
     dir.join(format!("ckpt-{iteration}.safetensors"))
@@ -211,7 +336,178 @@ pub fn truncate_metrics(path: &Path, iteration: usize, header: &str) -> Result<(
             kept.push(line);
         }
     }
-    std::fs::write(path, kept.join("\n") + "\n")?;
+    crate::checkpoint::write_atomic(path, (kept.join("\n") + "\n").as_bytes())?;
+    Ok(())
+}
+
+/// The files a training writes into its folder (the grid adds `train.log` and `eval.json`).
+fn is_run_file(name: &str) -> bool {
+    name == "metrics.csv"
+        || name == "eval.json"
+        || (name.starts_with("ckpt-") || name == "last.safetensors") && name.ends_with(".safetensors")
+        || name.starts_with("events.out.tfevents.")
+}
+
+/// A run folder held for writing: locked for as long as this value lives, and checked to be
+/// what the command asked for. Opening it is the first thing a training does, before it loads
+/// anything, so a second writer is refused at once.
+pub struct RunDir {
+    pub path: PathBuf,
+    /// Whether there is a checkpoint to continue from (`--resume` and `last.safetensors`).
+    pub resuming: bool,
+    created: bool,
+    _lock: RunLock,
+}
+
+impl RunDir {
+    /// Creates (where needed) and locks `path`. A folder that already holds a run is continued
+    /// with `resume`; without it, it is refused unless `overwrite`, which deletes that run's
+    /// files first. A run is never wiped by a forgotten `--resume`.
+    pub fn open(path: &Path, resume: bool, overwrite: bool) -> Result<Self> {
+        let created = !path.exists();
+        std::fs::create_dir_all(path).map_err(|e| anyhow::anyhow!("creating {}: {e}", path.display()))?;
+        let lock = match RunLock::acquire(path) {
+            Ok(lock) => lock,
+            Err(e) => {
+                if created {
+                    let _ = std::fs::remove_dir_all(path);
+                }
+                return Err(e.into());
+            }
+        };
+        let mut dir = Self { path: path.to_path_buf(), resuming: false, created, _lock: lock };
+        let found: Vec<String> = std::fs::read_dir(path)?
+            .filter_map(|e| e.ok()?.file_name().into_string().ok())
+            .filter(|name| is_run_file(name))
+            .collect();
+        let last = last_path(path);
+        if resume && last.exists() {
+            dir.resuming = true;
+        } else if !found.is_empty() && overwrite {
+            for name in &found {
+                std::fs::remove_file(path.join(name))
+                    .map_err(|e| anyhow::anyhow!("removing {} to start over: {e}", path.join(name).display()))?;
+            }
+        } else if !found.is_empty() {
+            let mut what = Vec::new();
+            if let Some(rows) = std::fs::read_to_string(path.join("metrics.csv")).ok().map(|t| t.lines().count()) {
+                what.push(format!("metrics.csv with {} rows", rows.saturating_sub(1)));
+            }
+            let checkpoints = found.iter().filter(|n| n.ends_with(".safetensors")).count();
+            if checkpoints > 0 {
+                what.push(format!("{checkpoints} checkpoint(s)"));
+            }
+            if what.is_empty() {
+                what.push(found.join(", "));
+            }
+            let advice = if last.exists() {
+                "pass --resume to continue it, or --overwrite to delete it and start again"
+            } else {
+                "it has no last.safetensors to resume from; pass --overwrite to delete it and start again"
+            };
+            anyhow::bail!(
+                "{} already holds a run ({}); {advice}, or choose another --out",
+                path.display(),
+                what.join(", ")
+            );
+        }
+        Ok(dir)
+    }
+
+    /// Gives the folder up after a failure before the run wrote anything: a folder this process
+    /// created is removed, so that a refused run leaves nothing behind.
+    pub fn abandon(self) {
+        if self.created {
+            let _ = std::fs::remove_dir_all(&self.path);
+        }
+    }
+
+    pub fn metrics_path(&self) -> PathBuf {
+        self.path.join("metrics.csv")
+    }
+}
+
+/// What [`drive`] runs: a training (an imitator's or an expert's) one iteration at a time, with
+/// everything it carries written to its checkpoint, so that a resumed run ends as an
+/// uninterrupted one.
+pub trait Training {
+    /// What an iteration measured, for its metrics row.
+    type Stats;
+    const METRICS_HEADER: &'static str;
+    /// Iterations run so far.
+    fn iteration(&self) -> usize;
+    /// The run's planned length in iterations (for the progress bar).
+    fn planned_iterations(&self) -> usize;
+    /// Whether the run has reached its end.
+    fn finished(&self) -> bool;
+    /// Whether the iteration just run is one of the run's regular checkpoints (`ckpt-<i>`).
+    fn checkpoint_due(&self) -> bool;
+    /// Wall seconds the run has trained for, over all its sittings.
+    fn wall_s(&self) -> f64;
+    fn set_wall_s(&mut self, wall_s: f64);
+    fn iterate(&mut self) -> Result<Self::Stats>;
+    /// The metrics row of the iteration just run, and its progress message. `checkpointing`
+    /// says whether a checkpoint follows, which the imitator evaluates its policy for; what it
+    /// adds there goes into the checkpoint's metadata.
+    fn record(&mut self, stats: &Self::Stats, checkpointing: bool) -> Result<Record>;
+    fn checkpoint(&self) -> Result<crate::checkpoint::Checkpoint>;
+}
+
+/// One iteration as [`Training::record`] writes it down.
+pub struct Record {
+    /// The metrics row, without its newline.
+    pub row: String,
+    pub message: String,
+    /// Metadata for the checkpoint that follows, if one does.
+    pub checkpoint_meta: Vec<(&'static str, String)>,
+}
+
+/// Runs `training` in `dir` until it finishes (or, for tests, passes `stop_after`): a metrics
+/// row per iteration, `ckpt-<i>` where it is due and at the end, `last.safetensors` beside each.
+/// A stop signal ends it after the iteration it is in, with `last.safetensors` written and
+/// agreeing with the last row ([`RunError::Stopped`]). On resume, the metrics rows past the
+/// checkpoint are dropped first, so none is lost or repeated.
+pub fn drive<T: Training>(training: &mut T, dir: &RunDir, progress: bool, stop_after: Option<usize>) -> Result<()> {
+    let metrics_path = dir.metrics_path();
+    if dir.resuming {
+        truncate_metrics(&metrics_path, training.iteration(), T::METRICS_HEADER)?;
+    } else {
+        crate::checkpoint::write_atomic(&metrics_path, format!("{}\n", T::METRICS_HEADER).as_bytes())?;
+    }
+    let at_end = |t: &T| t.finished() || stop_after.is_some_and(|s| t.iteration() >= s);
+    let mut metrics = std::fs::OpenOptions::new().append(true).open(&metrics_path)?;
+    let bar = progress_bar(progress, training.planned_iterations() as u64, training.iteration() as u64);
+    let _section = clean_stop_section();
+    let wall_before = training.wall_s();
+    let start = std::time::Instant::now();
+    while !at_end(training) {
+        let stats = training.iterate()?;
+        training.set_wall_s(wall_before + start.elapsed().as_secs_f64());
+        let checkpointing = training.checkpoint_due() || at_end(training);
+        let record = training.record(&stats, checkpointing)?;
+        writeln!(metrics, "{}", record.row)?;
+        bar.set_message(record.message);
+        bar.inc(1);
+        let stop = stop_requested();
+        if checkpointing || stop.is_some() {
+            metrics.flush()?;
+            let mut ckpt = training.checkpoint()?;
+            for (key, value) in &record.checkpoint_meta {
+                ckpt.set_meta(key, value);
+            }
+            if checkpointing {
+                ckpt.save(&checkpoint_path(&dir.path, training.iteration()))?;
+            }
+            ckpt.save(&last_path(&dir.path))?;
+        }
+        if let Some(signal) = stop {
+            // Between iterations: the row just written and the checkpoint agree, and a resume
+            // carries on from here exactly.
+            bar.finish_and_clear();
+            return Err(RunError::Stopped { signal, iteration: training.iteration() }.into());
+        }
+    }
+    bar.finish_and_clear();
     Ok(())
 }
 

@@ -126,6 +126,8 @@ fn interrupted_cell_resumes_to_the_uninterrupted_result() {
         seed: 5,
         out: dir.clone(),
         resume: false,
+        overwrite: false,
+        demos_source: None,
         workers: 1,
         progress: false,
         stop_after: Some(1),

@@ -18,8 +18,11 @@ pub struct ExpertArgs {
     #[arg(long)]
     out: Option<PathBuf>,
     /// Continue from <out>/last.safetensors.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "overwrite")]
     resume: bool,
+    /// Delete the run already in <out> and start again.
+    #[arg(long)]
+    overwrite: bool,
     /// Env steps to train for (default: the preset's budget).
     #[arg(long)]
     steps: Option<usize>,
@@ -38,6 +41,7 @@ pub fn run(args: ExpertArgs) -> Result<ExitCode> {
         seed: args.seed,
         out,
         resume: args.resume,
+        overwrite: args.overwrite,
         total_steps: args.steps,
         workers: args.workers,
         progress: true,

@@ -3,25 +3,31 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{Context, Result};
-use clap::Args;
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
 
 use super::{run_dir, shipped_demos};
+use zoo::checkpoint::Checkpoint;
 use zoo::envs;
+use zoo::imitation::Demonstrations;
 use zoo::imitation::discriminator::Likelihood;
-use zoo::imitation::trainer::{Algo, TrainOptions};
+use zoo::imitation::trainer::{Algo, ImitationConfig, TrainOptions};
+use zoo::run::RunDir;
 
 #[derive(Args)]
 pub struct TrainArgs {
-    #[arg(long, default_value = "hopper")]
-    env: String,
-    #[arg(long, value_enum, default_value_t = Algo::Bgail)]
-    algo: Algo,
+    /// The task (default: hopper; with --resume, the run's).
+    #[arg(long)]
+    env: Option<String>,
+    /// The algorithm (default: bgail; with --resume, the run's).
+    #[arg(long, value_enum)]
+    algo: Option<Algo>,
     /// Discriminator particles K (default: the algorithm's preset; 1 is GAIL).
     #[arg(long)]
     particles: Option<usize>,
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    /// The run's seed (default: 0; with --resume, the run's).
+    #[arg(long)]
+    seed: Option<u64>,
     /// Iterations (default: the preset's, e.g. 4001 on Hopper). With --resume, the run's new
     /// length: a finished run continues to it.
     #[arg(long)]
@@ -29,11 +35,12 @@ pub struct TrainArgs {
     /// Agent pairs per iteration (default: the algorithm's preset).
     #[arg(long)]
     batch: Option<usize>,
-    /// Demonstrations: zoo's safetensors, or baselines-style .npz (obs, acs, ep_rets)
-    /// (default: the shipped checkpoints/experts/<env>-demos.safetensors).
+    /// Demonstrations: zoo's safetensors, baselines-style .npz (obs, acs, ep_rets) or a Minari
+    /// dataset folder (default: the shipped checkpoints/experts/<env>-demos.safetensors; with
+    /// --resume, the ones the run records).
     #[arg(long)]
     demos: Option<PathBuf>,
-    /// Use only the first N demonstration trajectories.
+    /// Use only the first N demonstration trajectories (with --resume: as the run records).
     #[arg(long)]
     trajectories: Option<usize>,
     /// Discriminator likelihood: the surrogate sum (eq. 17) or eq. 19's log-sum-exp.
@@ -50,32 +57,147 @@ pub struct TrainArgs {
     /// Output folder (default: checkpoints/runs/<env>-<algo>-s<seed>).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Continue from <out>/last.safetensors.
-    #[arg(long)]
+    /// Continue from <out>/last.safetensors, with the run's own settings: a flag that
+    /// contradicts them is refused.
+    #[arg(long, conflicts_with = "overwrite")]
     resume: bool,
+    /// Delete the run already in <out> (its metrics, checkpoints and evaluation) and start again.
+    /// Without this or --resume, a folder that holds a run is refused.
+    #[arg(long)]
+    overwrite: bool,
     /// Env worker threads.
     #[arg(long, default_value_t = 2)]
     workers: usize,
 }
 
-pub fn run(args: TrainArgs) -> Result<ExitCode> {
-    let task = envs::task_by_name(&args.env)?;
+/// What a resumed run records of itself: its checkpoint's metadata.
+struct Recorded {
+    env: String,
+    seed: u64,
+    config: ImitationConfig,
+    demos: Option<PathBuf>,
+    trajectories: Option<usize>,
+}
+
+impl Recorded {
+    fn load(dir: &RunDir) -> Result<Self> {
+        let last = zoo::run::last_path(&dir.path);
+        let ckpt = Checkpoint::load(&last)?;
+        let shown = last.display();
+        let meta = |k: &str| ckpt.meta(k).with_context(|| format!("{shown} has no {k} in its metadata"));
+        Ok(Self {
+            env: meta("env")?.to_string(),
+            seed: meta("seed")?.parse()?,
+            config: serde_json::from_str(meta("config")?).with_context(|| format!("{shown}: its config"))?,
+            demos: ckpt.meta("demos").map(PathBuf::from),
+            trajectories: ckpt.meta("demos_trajectories").and_then(|n| n.parse().ok()),
+        })
+    }
+
+    /// Refuses a flag whose value differs from the run's: a resumed run keeps its settings, and
+    /// saying otherwise on the command line is a mistake to report, not to ignore.
+    fn check(&self, args: &TrainArgs, dir: &RunDir) -> Result<()> {
+        fn value(v: &impl ValueEnum) -> String {
+            v.to_possible_value().map(|p| p.get_name().to_string()).unwrap_or_default()
+        }
+        let c = &self.config;
+        let mut contradictions: Vec<(&str, String, String)> = Vec::new();
+        if let Some(env) = &args.env {
+            let given = envs::task_by_name(env)?.spec().id;
+            if given != self.env {
+                contradictions.push(("--env", env.clone(), self.env.clone()));
+            }
+        }
+        if let Some(algo) = args.algo
+            && algo != c.algo
+        {
+            contradictions.push(("--algo", algo.name().into(), c.algo.name().into()));
+        }
+        if let Some(k) = args.particles
+            && k != c.disc.particles
+        {
+            contradictions.push(("--particles", k.to_string(), c.disc.particles.to_string()));
+        }
+        if let Some(seed) = args.seed
+            && seed != self.seed
+        {
+            contradictions.push(("--seed", seed.to_string(), self.seed.to_string()));
+        }
+        if let Some(b) = args.batch
+            && b != c.batch
+        {
+            contradictions.push(("--batch", b.to_string(), c.batch.to_string()));
+        }
+        if let Some(l) = args.likelihood
+            && l != c.disc.likelihood
+        {
+            contradictions.push(("--likelihood", value(&l), value(&c.disc.likelihood)));
+        }
+        if let Some(f) = args.norm_floor
+            && (f != c.agent.norm_floor || f != c.disc.norm_floor)
+        {
+            contradictions.push(("--norm-floor", value(&f), value(&c.agent.norm_floor)));
+        }
+        if args.true_reward && !c.true_reward {
+            contradictions.push(("--true-reward", "set".into(), "trained on the discriminator's cost".into()));
+        }
+        if let (Some(n), Some(recorded)) = (args.trajectories, self.trajectories)
+            && n != recorded
+        {
+            contradictions.push(("--trajectories", n.to_string(), recorded.to_string()));
+        }
+        if let Some((flag, given, run)) = contradictions.first() {
+            let more = match contradictions.len() {
+                1 => String::new(),
+                n => format!(
+                    " (and {} more: {})",
+                    n - 1,
+                    contradictions[1..].iter().map(|c| c.0).collect::<Vec<_>>().join(", ")
+                ),
+            };
+            bail!(
+                "{flag} {given} contradicts the run in {}, which is {run}{more}; a resumed run keeps its own settings: \
+                 drop {flag}, or start a new run (another --out, or --overwrite to delete this one)",
+                dir.path.display()
+            );
+        }
+        Ok(())
+    }
+}
+
+/// The run's task, demonstrations and configuration: the run's own when it resumes, otherwise
+/// the preset's with the flags applied.
+fn prepare(
+    args: &TrainArgs,
+    dir: &RunDir,
+) -> Result<(&'static dyn envs::Task, Demonstrations, ImitationConfig, TrainOptions)> {
+    let recorded = if dir.resuming {
+        let recorded = Recorded::load(dir)?;
+        recorded.check(args, dir)?;
+        Some(recorded)
+    } else {
+        None
+    };
+    let env = match &recorded {
+        Some(r) => r.env.clone(),
+        None => args.env.clone().unwrap_or_else(|| "hopper".into()),
+    };
+    let task = envs::task_by_name(&env)?;
     let spec = task.spec();
-    let demos_path = args.demos.unwrap_or_else(|| shipped_demos(spec.name));
+    let demos_path = args
+        .demos
+        .clone()
+        .or_else(|| recorded.as_ref().and_then(|r| r.demos.clone()))
+        .unwrap_or_else(|| shipped_demos(spec.name));
+    let trajectories = args.trajectories.or(recorded.as_ref().and_then(|r| r.trajectories));
     let mut demos = zoo::imitation::recipe::load_or_rebuild(&demos_path, spec.id)
         .context("loading demonstrations (record some with `zoo demos`, or pass --demos)")?;
-    if let Some(n) = args.trajectories {
+    if let Some(n) = trajectories {
         demos = demos.first_trajectories(n)?;
     }
-    let preset = zoo::preset::preset(spec.id);
-    if args.algo == Algo::Bc {
-        let out = args.out.unwrap_or_else(|| run_dir(spec.name, "bc", args.seed));
-        let last =
-            zoo::imitation::bc::train_bc(task, &demos, preset.imitation_config(Algo::Bgail).agent, args.seed, &out)?;
-        println!("behaviour-cloning checkpoint: {}", last.display());
-        return Ok(ExitCode::SUCCESS);
-    }
-    let mut config = preset.imitation_config(args.algo);
+    // Behaviour cloning trains BGAIL's policy net.
+    let algo = args.algo.filter(|a| *a != Algo::Bc).unwrap_or(Algo::Bgail);
+    let mut config = zoo::preset::preset(spec.id).imitation_config(algo);
     if let Some(k) = args.particles {
         anyhow::ensure!(k >= 1, "--particles must be at least 1");
         config.disc.particles = k;
@@ -95,17 +217,57 @@ pub fn run(args: TrainArgs) -> Result<ExitCode> {
         config.disc.norm_floor = f;
     }
     config.true_reward = args.true_reward;
-    let out = args.out.unwrap_or_else(|| run_dir(spec.name, args.algo.name(), args.seed));
     let opts = TrainOptions {
-        seed: args.seed,
-        out,
-        resume: args.resume,
+        seed: recorded.as_ref().map_or(args.seed.unwrap_or(0), |r| r.seed),
+        out: dir.path.clone(),
+        resume: dir.resuming,
+        overwrite: args.overwrite,
+        demos_source: Some((demos_path, trajectories)),
         workers: args.workers,
         progress: true,
         stop_after: None,
-        extend_to: if args.resume { args.iters } else { None },
+        extend_to: if dir.resuming { args.iters } else { None },
     };
-    let last = zoo::imitation::trainer::train(task, &demos, config, &opts)?;
-    println!("{} on {}: {}", args.algo.name(), spec.id, last.display());
+    Ok((task, demos, config, opts))
+}
+
+pub fn run(args: TrainArgs) -> Result<ExitCode> {
+    let algo = args.algo.unwrap_or(Algo::Bgail);
+    let out = match &args.out {
+        Some(out) => out.clone(),
+        None => {
+            let env = envs::task_by_name(args.env.as_deref().unwrap_or("hopper"))?;
+            run_dir(env.spec().name, algo.name(), args.seed.unwrap_or(0))
+        }
+    };
+    // The folder is locked before anything is loaded, so a second writer is refused at once.
+    let dir = RunDir::open(&out, args.resume, args.overwrite)?;
+    if algo == Algo::Bc {
+        if args.resume {
+            dir.abandon();
+            bail!("behaviour cloning trains in one go and does not resume; run it again with --overwrite");
+        }
+        return match prepare(&args, &dir) {
+            Ok((task, demos, config, _)) => {
+                let last = zoo::imitation::bc::train_bc(task, &demos, config.agent, args.seed.unwrap_or(0), &dir)?;
+                println!("behaviour-cloning checkpoint: {}", last.display());
+                Ok(ExitCode::SUCCESS)
+            }
+            Err(e) => {
+                dir.abandon();
+                Err(e)
+            }
+        };
+    }
+    let (task, demos, config, opts) = match prepare(&args, &dir) {
+        Ok(prepared) => prepared,
+        Err(e) => {
+            dir.abandon();
+            return Err(e);
+        }
+    };
+    let algo = if dir.resuming { Recorded::load(&dir)?.config.algo } else { algo };
+    let last = zoo::imitation::trainer::train_in(dir, task, &demos, config, &opts)?;
+    println!("{} on {}: {}", algo.name(), task.spec().id, last.display());
     Ok(ExitCode::SUCCESS)
 }

@@ -13,6 +13,7 @@ pub mod plot;
 pub mod report;
 
 use std::collections::VecDeque;
+use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::sync::Mutex;
@@ -186,10 +187,9 @@ impl Runner {
             &demos,
         ];
         // `--resume --iters N` also carries a finished run on to N iterations. Without a checkpoint
-        // (results copied without them) the run is retrained from its seed, which ends the same.
-        if dir.join("last.safetensors").exists() {
-            args.push("--resume");
-        }
+        // (results copied without them, or a run killed before its first one) the run is
+        // retrained from its seed, which ends the same.
+        args.push(if dir.join("last.safetensors").exists() { "--resume" } else { "--overwrite" });
         let log = std::fs::OpenOptions::new().create(true).append(true).open(dir.join("train.log"))?;
         let mut child = crate::run::run_child(&self.zoo)
             .args(&args)
@@ -199,15 +199,19 @@ impl Runner {
             .spawn()
             .with_context(|| format!("starting {}", self.zoo.display()))?;
         let status = crate::run::wait_passing_stop(&mut child)?;
-        match status.code() {
-            Some(0) => {}
-            Some(c) if c == i32::from(crate::run::EXIT_BUSY) => {
-                return Err(RunError::Busy { dir: dir.display().to_string(), pid: None }.into());
+        let stopped = |signal: i32| RunError::Stopped {
+            signal,
+            iteration: trained_iterations(&dir.join("metrics.csv")).unwrap_or(0),
+        };
+        match (status.code(), status.signal()) {
+            (Some(0), _) => {}
+            (Some(c), _) if c == i32::from(crate::run::EXIT_BUSY) => {
+                return Err(RunError::Busy { dir: dir.display().to_string(), holder: None }.into());
             }
-            Some(c) if c > 128 => {
-                let iteration = trained_iterations(&dir.join("metrics.csv")).unwrap_or(0);
-                return Err(RunError::Stopped { signal: c - 128, iteration }.into());
-            }
+            (Some(c), _) if c > 128 => return Err(stopped(c - 128).into()),
+            // Killed by the stop signal before it could stop cleanly (while loading, say): it
+            // had nothing to save, and the cell resumes as it stands.
+            (None, Some(signal)) if crate::run::stop_requested().is_some() => return Err(stopped(signal).into()),
             _ => bail!("{}: training failed ({status}); see {}", cell.label(), dir.join("train.log").display()),
         }
         self.evaluate(&dir.join("last.safetensors"), &dir.join("eval.json"))?;
@@ -232,15 +236,20 @@ impl Runner {
         self.evaluate(&ckpt, &out)
     }
 
-    /// `zoo eval --json` of a checkpoint, its JSON line written atomically to `out`.
+    /// `zoo eval --json` of a checkpoint, its JSON line written atomically to `out`. A stop
+    /// request is passed on to it, and ends the evaluation as a stop (the cell's checkpoint is
+    /// written, so running the grid again evaluates it), not as a failure.
     fn evaluate(&self, checkpoint: &Path, out: &Path) -> Result<()> {
         let episodes = self.episodes.to_string();
         let ckpt = checkpoint.display().to_string();
-        let output = crate::run::run_child(&self.zoo)
-            .args(["eval", "--checkpoint", &ckpt, "--episodes", &episodes, "--workers", "1", "--json"])
-            .stdin(Stdio::null())
-            .output()
+        let mut command = crate::run::run_child(&self.zoo);
+        command.args(["eval", "--checkpoint", &ckpt, "--episodes", &episodes, "--workers", "1", "--json"]);
+        let output = crate::run::output_passing_stop(command.stdin(Stdio::null()))
             .with_context(|| format!("starting {}", self.zoo.display()))?;
+        if let Some(signal) = crate::run::stop_requested() {
+            let iteration = trained_iterations(&checkpoint.with_file_name("metrics.csv")).unwrap_or(0);
+            return Err(RunError::Stopped { signal, iteration }.into());
+        }
         let stdout = String::from_utf8_lossy(&output.stdout);
         let line = stdout.lines().last().unwrap_or_default();
         if !output.status.success() || serde_json::from_str::<serde_json::Value>(line).is_err() {
@@ -258,19 +267,31 @@ impl Runner {
             }
         }
         for task in tasks {
-            self.evaluate_expert(task)?;
-            // Demonstrations shipped as a recipe are rebuilt once, before any cell needs them.
+            {
+                let _section = crate::run::clean_stop_section();
+                match self.evaluate_expert(task) {
+                    Err(e) if matches!(e.downcast_ref(), Some(RunError::Stopped { .. })) => {
+                        let signal = crate::run::stop_requested().unwrap_or(libc::SIGTERM);
+                        return Err(RunError::GridStopped { signal, stopped: 0 }.into());
+                    }
+                    other => other?,
+                }
+            }
+            // Demonstrations shipped as a recipe are rebuilt once, before any cell needs them
+            // (outside the clean-stop section: a stop signal ends the rebuild at once).
             let demos = self.experts.join(format!("{}-demos.safetensors", task.spec().name));
             crate::imitation::recipe::rebuild_if_missing(&demos)?;
         }
+        let _section = crate::run::clean_stop_section();
         let queue = Mutex::new(cells.iter().enumerate().collect::<VecDeque<_>>());
         let (failures, busy, stopped) = (Mutex::new(Vec::new()), Mutex::new(Vec::new()), Mutex::new(0));
+        let unsupported: Mutex<Option<anyhow::Error>> = Mutex::new(None);
         let start = Instant::now();
         std::thread::scope(|s| {
             for _ in 0..jobs.clamp(1, cells.len().max(1)) {
                 s.spawn(|| {
                     loop {
-                        if crate::run::stop_requested().is_some() {
+                        if crate::run::stop_requested().is_some() || unsupported.lock().unwrap().is_some() {
                             break;
                         }
                         let Some((i, cell)) = queue.lock().unwrap().pop_front() else { break };
@@ -306,6 +327,8 @@ impl Runner {
                         }
                         if let Err(e) = result {
                             match e.downcast_ref::<RunError>() {
+                                // Every cell would fail alike: the grid stops with the reason.
+                                Some(RunError::LockUnsupported { .. }) => *unsupported.lock().unwrap() = Some(e),
                                 Some(RunError::Busy { .. }) => busy.lock().unwrap().push(cell.label()),
                                 Some(RunError::Stopped { .. }) => *stopped.lock().unwrap() += 1,
                                 _ => failures.lock().unwrap().push(format!(
@@ -319,6 +342,9 @@ impl Runner {
                 });
             }
         });
+        if let Some(e) = unsupported.into_inner().unwrap() {
+            return Err(e);
+        }
         let failures = failures.into_inner().unwrap();
         if !failures.is_empty() {
             bail!("{} of {} runs failed:\n  {}", failures.len(), cells.len(), failures.join("\n  "));
@@ -329,7 +355,7 @@ impl Runner {
         let busy = busy.into_inner().unwrap();
         if !busy.is_empty() {
             let dirs = busy.join(", ");
-            return Err(RunError::Busy { dir: format!("{} run folder(s) ({dirs})", busy.len()), pid: None }.into());
+            return Err(RunError::Busy { dir: format!("{} run folder(s) ({dirs})", busy.len()), holder: None }.into());
         }
         Ok(())
     }

@@ -1,7 +1,8 @@
 //! Behaviour cloning: the policy's mean regressed onto the expert's actions, the baseline the
-//! paper's introduction contrasts with adversarial imitation.
+//! paper's introduction contrasts with adversarial imitation. It trains in one go, in a run
+//! folder it holds locked, and a stop signal ends it at once (it has nothing to save midway).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::Result;
 use candle_core::DType;
@@ -26,7 +27,7 @@ pub fn train_bc(
     demos: &Demonstrations,
     config: AgentConfig,
     seed: u64,
-    out: &Path,
+    dir: &crate::run::RunDir,
 ) -> Result<PathBuf> {
     let spec = task.spec();
     anyhow::ensure!(demos.env == spec.id, "the demonstrations are of {}, not {}", demos.env, spec.id);
@@ -56,7 +57,7 @@ pub fn train_bc(
     ckpt.set_meta("iteration", EPOCHS);
     ckpt.set_meta("env_steps", 0);
     ckpt.set_meta("seed", seed);
-    let last = out.join("last.safetensors");
+    let last = crate::run::last_path(&dir.path);
     ckpt.save(&last)?;
     Ok(last)
 }

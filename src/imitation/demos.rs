@@ -74,6 +74,23 @@ impl Demonstrations {
         self.episode_returns.iter().sum::<f64>() / self.episode_returns.len().max(1) as f64
     }
 
+    /// sha256 over what a demonstrations file holds: the env id, then every trajectory's length
+    /// and return and every pair, as little-endian f64 (lengths as u64). Recipes check rebuilt
+    /// files by it, and a resumed training checks it was given the demonstrations it began with.
+    pub fn content_sha256(&self) -> String {
+        use sha2::{Digest, Sha256};
+        let mut h = Sha256::new();
+        h.update(self.env.as_bytes());
+        for (&len, &ret) in self.episode_lengths.iter().zip(&self.episode_returns) {
+            h.update((len as u64).to_le_bytes());
+            h.update(ret.to_le_bytes());
+        }
+        for v in self.obs.iter().chain(&self.actions) {
+            h.update(v.to_le_bytes());
+        }
+        h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+    }
+
     /// The first `n` trajectories.
     pub fn first_trajectories(&self, n: usize) -> Result<Self> {
         if n == 0 || n > self.episode_lengths.len() {
@@ -261,7 +278,7 @@ impl Demonstrations {
         if path.extension().is_some_and(|e| e == "npz") {
             let spec = crate::envs::task_by_name(env)?.spec();
             let t = super::npz::baselines_trajectories(path, spec.obs_dim, spec.act_dim)?;
-            return Ok(Self {
+            let demos = Self {
                 env: spec.id.to_string(),
                 obs_dim: spec.obs_dim,
                 act_dim: spec.act_dim,
@@ -271,7 +288,9 @@ impl Demonstrations {
                 episode_returns: t.returns,
                 episode_terminated: None,
                 transitions: None,
-            });
+            };
+            demos.check_finite(&path.display().to_string())?;
+            return Ok(demos);
         }
         if super::minari::is_dataset(path) {
             let demos = super::minari::load(path)?;
@@ -287,25 +306,27 @@ impl Demonstrations {
     pub fn load(path: &Path) -> Result<Self> {
         let shown = path.display().to_string();
         let file = Checkpoint::load_as(path, FORMAT)?;
-        let env = file.meta("env").context("demonstrations without env")?.to_string();
+        let env = file.meta("env").with_context(|| format!("{shown}: demonstrations without env"))?.to_string();
         let task = crate::envs::task_by_name(&env)?;
         let spec = task.spec();
-        let lengths: Vec<usize> = file
-            .tensors
-            .get("episode_lengths")
-            .context("no episode_lengths")?
-            .data
-            .iter()
-            .map(|&l| l as usize)
-            .collect();
-        let n: usize = lengths.iter().sum();
+        let stored = file.tensors.get("episode_lengths").with_context(|| format!("{shown}: no episode_lengths"))?;
+        let mut lengths = Vec::with_capacity(stored.data.len());
+        let mut n: usize = 0;
+        for (e, &l) in stored.data.iter().enumerate() {
+            // Lengths are whole, positive counts, and together no more than the pairs stored.
+            let whole = l.is_finite() && l >= 1.0 && l.fract() == 0.0 && l <= usize::MAX as f64;
+            let total = n.checked_add(l as usize).filter(|_| whole);
+            n = total.with_context(|| format!("{shown}: episode {e} has length {l}, not a positive whole number"))?;
+            lengths.push(l as usize);
+        }
+        let rows = |dim: usize| n.checked_mul(dim).with_context(|| format!("{shown}: episode lengths overflow"));
         let demos = Demonstrations {
             env: spec.id.to_string(),
             obs_dim: spec.obs_dim,
             act_dim: spec.act_dim,
-            obs: file.tensor("obs", n * spec.obs_dim, &shown)?.to_vec(),
-            actions: file.tensor("actions", n * spec.act_dim, &shown)?.to_vec(),
-            episode_returns: file.tensor("episode_returns", lengths.len(), &shown)?.to_vec(),
+            obs: file.values("obs", rows(spec.obs_dim)?, &shown)?.to_vec(),
+            actions: file.values("actions", rows(spec.act_dim)?, &shown)?.to_vec(),
+            episode_returns: file.values("episode_returns", lengths.len(), &shown)?.to_vec(),
             episode_terminated: match file.tensors.get("episode_terminated") {
                 Some(_) => {
                     Some(file.tensor("episode_terminated", lengths.len(), &shown)?.iter().map(|&v| v != 0.0).collect())
@@ -314,13 +335,54 @@ impl Demonstrations {
             },
             transitions: match file.tensors.get("rewards") {
                 Some(_) => Some(Transitions {
-                    rewards: file.tensor("rewards", n, &shown)?.to_vec(),
-                    final_obs: file.tensor("final_obs", lengths.len() * spec.obs_dim, &shown)?.to_vec(),
+                    rewards: file.values("rewards", n, &shown)?.to_vec(),
+                    final_obs: file.values("final_obs", lengths.len() * spec.obs_dim, &shown)?.to_vec(),
                 }),
                 None => None,
             },
             episode_lengths: lengths,
         };
+        demos.check_finite(&shown)?;
         Ok(demos)
+    }
+
+    /// Refuses a NaN or infinite observation, action or reward, naming its episode and step: a
+    /// single one would poison the normalisers and, through them, every discriminator step.
+    /// Every loader calls it, whatever the format. (A return may be NaN: `.npz` files need not
+    /// record returns, and then they are unknown.)
+    pub fn check_finite(&self, shown: &str) -> Result<()> {
+        let bad = |what: &str, e: usize, step: usize, element: Option<usize>, v: f64| -> anyhow::Error {
+            let element = element.map(|j| format!(", element {j}")).unwrap_or_default();
+            anyhow::anyhow!(
+                "{shown}: episode {e} has a non-finite {what} ({v}) at step {step}{element}; demonstrations must \
+                 hold finite numbers (a NaN would poison the normalisers)"
+            )
+        };
+        for (e, range) in self.trajectories().into_iter().enumerate() {
+            for (step, i) in range.clone().enumerate() {
+                let rows = [
+                    ("observation", &self.obs[i * self.obs_dim..(i + 1) * self.obs_dim]),
+                    ("action", &self.actions[i * self.act_dim..(i + 1) * self.act_dim]),
+                ];
+                for (what, row) in rows {
+                    if let Some(j) = row.iter().position(|v| !v.is_finite()) {
+                        return Err(bad(what, e, step, Some(j), row[j]));
+                    }
+                }
+                if let Some(r) = self.transitions.as_ref().map(|t| t.rewards[i]).filter(|r| !r.is_finite()) {
+                    return Err(bad("reward", e, step, None, r));
+                }
+            }
+            if let Some(t) = &self.transitions {
+                let last = &t.final_obs[e * self.obs_dim..(e + 1) * self.obs_dim];
+                if let Some(j) = last.iter().position(|v| !v.is_finite()) {
+                    return Err(bad("final observation", e, range.len(), Some(j), last[j]));
+                }
+            }
+            if self.episode_returns[e].is_infinite() {
+                return Err(bad("return", e, range.len(), None, self.episode_returns[e]));
+            }
+        }
+        Ok(())
     }
 }

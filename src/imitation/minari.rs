@@ -35,9 +35,19 @@ fn env_id(dir: &Path) -> Result<String> {
     spec["id"].as_str().map(str::to_string).with_context(|| format!("{} has no env_spec.id", path.display()))
 }
 
+/// Deflate's densest encoding decodes 1032 bytes per byte of stream (a 258-byte match in two
+/// one-bit symbols), so no real dataset stores more data than this per byte of its file. A file
+/// that claims more (a huge declared shape over chunks never written, say) is refused before a
+/// byte of it is read, rather than allocated.
+const MAX_BYTES_PER_FILE_BYTE: u64 = 1032;
+
 /// The dataset's episodes as demonstrations of zoo's task: each episode's final observation is
 /// dropped (it has no action), lengths and returns are kept, and so is whether it ended by
 /// termination (a fall) or by truncation.
+///
+/// The file is not trusted: every dataset is checked for its rank, element type and length, the
+/// sizes they claim are bounded by the file's own size before anything is read, and a NaN or
+/// infinite observation, action or reward is refused with its episode and step.
 pub fn load(dir: &Path) -> Result<Demonstrations> {
     let shown = dir.display().to_string();
     let id = env_id(dir)?;
@@ -47,6 +57,7 @@ pub fn load(dir: &Path) -> Result<Demonstrations> {
     let task = crate::envs::task_by_name(&id)?;
     let spec = task.spec();
     let h5 = dir.join("data/main_data.hdf5");
+    let file_bytes = std::fs::metadata(&h5).with_context(|| format!("reading {}", h5.display()))?.len();
     let file = hdf5_pure::File::open(&h5).with_context(|| format!("reading {}", h5.display()))?;
     let mut names: Vec<(usize, String)> = file
         .root()
@@ -57,23 +68,31 @@ pub fn load(dir: &Path) -> Result<Demonstrations> {
     names.sort();
     ensure!(!names.is_empty(), "{shown}: main_data.hdf5 holds no episode_<i> groups");
     let mut demos = Demonstrations::empty(spec);
+    // Bytes the datasets claim, over all episodes, against what the file could hold.
+    let mut claimed: u64 = 0;
     for (_, g) in names {
         let read =
             |name: &str| file.dataset(&format!("{g}/{name}")).with_context(|| format!("{shown}: {g} has no {name}"));
         let (obs, act, rew) = (read("observations")?, read("actions")?, read("rewards")?);
         let (term, trunc) = (read("terminations")?, read("truncations")?);
-        let shape =
-            |d: &hdf5_pure::Dataset| -> Result<Vec<usize>> { Ok(d.shape()?.into_iter().map(|n| n as usize).collect()) };
-        let (so, sa) = (shape(&obs)?, shape(&act)?);
+        let shape = |d: &hdf5_pure::Dataset, name: &str| -> Result<Vec<u64>> {
+            d.shape().with_context(|| format!("{shown}: {g}/{name} has no readable shape"))
+        };
+        let (so, sa) = (shape(&obs, "observations")?, shape(&act, "actions")?);
         ensure!(
-            so.len() == 2 && so[1] == spec.obs_dim && sa.len() == 2 && sa[1] == spec.act_dim,
+            so.len() == 2 && so[1] == spec.obs_dim as u64 && sa.len() == 2 && sa[1] == spec.act_dim as u64,
             "{shown}: {g} has observations {so:?} and actions {sa:?}; {} needs [T+1, {}] and [T, {}]",
             spec.id,
             spec.obs_dim,
             spec.act_dim
         );
         let t = sa[0];
-        let lengths = [so[0], shape(&rew)?[0], shape(&term)?[0], shape(&trunc)?[0]];
+        let mut lengths = vec![so[0]];
+        for (d, name) in [(&rew, "rewards"), (&term, "terminations"), (&trunc, "truncations")] {
+            let s = shape(d, name)?;
+            ensure!(s.len() == 1, "{shown}: {g}/{name} has shape {s:?}; Minari stores it as [T] (one value per step)");
+            lengths.push(s[0]);
+        }
         if lengths != [t + 1, t, t, t] {
             bail!(
                 "{shown}: {g} is ragged: {} observations, {t} actions, {} rewards, {} terminations, {} truncations \
@@ -85,10 +104,48 @@ pub fn load(dir: &Path) -> Result<Demonstrations> {
             );
         }
         ensure!(t > 0, "{shown}: {g} is empty");
+        use hdf5_pure::DType;
+        let is_float = |d: &DType| matches!(d, DType::F32 | DType::F64);
+        let is_flag = |d: &DType| matches!(d, DType::Enum(_) | DType::U8 | DType::I8);
+        for (d, name, ok, what) in [
+            (&obs, "observations", is_float as fn(&DType) -> bool, "floats"),
+            (&act, "actions", is_float, "floats"),
+            (&rew, "rewards", is_float, "floats"),
+            (&term, "terminations", is_flag, "booleans"),
+            (&trunc, "truncations", is_flag, "booleans"),
+        ] {
+            let dtype = d.dtype().with_context(|| format!("{shown}: {g}/{name} has no readable type"))?;
+            ensure!(ok(&dtype), "{shown}: {g}/{name} holds {dtype:?} values; Minari stores {what}");
+            let bytes = d.element_size()?.saturating_mul(shape(d, name)?.iter().product::<u64>());
+            claimed = claimed.saturating_add(bytes);
+        }
+        if claimed > file_bytes.saturating_mul(MAX_BYTES_PER_FILE_BYTE) {
+            bail!(
+                "{shown}: {g} claims {t} steps, more data than its {file_bytes}-byte main_data.hdf5 can hold \
+                 (its datasets are declared larger than they are stored); the file is corrupt or not a dataset"
+            );
+        }
+        let t = t as usize;
         let o = obs.read_f64()?;
-        demos.obs.extend_from_slice(&o[..t * spec.obs_dim]);
-        demos.actions.extend(act.read_f32()?.into_iter().map(f64::from));
+        let actions: Vec<f64> = act.read_f32()?.into_iter().map(f64::from).collect();
         let rewards = rew.read_f64()?;
+        let non_finite = |what: &str, values: &[f64], width: usize| -> Result<()> {
+            match values.iter().position(|v| !v.is_finite()) {
+                None => Ok(()),
+                Some(i) => bail!(
+                    "{shown}: {g} has a non-finite {what} ({}) at step {}{}; demonstrations must hold finite \
+                     numbers (a NaN would poison the normalisers)",
+                    values[i],
+                    i / width,
+                    if width > 1 { format!(", element {}", i % width) } else { String::new() }
+                ),
+            }
+        };
+        non_finite("observation", &o, spec.obs_dim)?;
+        non_finite("action", &actions, spec.act_dim)?;
+        non_finite("reward", &rewards, 1)?;
+        demos.obs.extend_from_slice(&o[..t * spec.obs_dim]);
+        demos.actions.extend(actions);
         demos.episode_returns.push(rewards.iter().sum());
         let transitions = demos.transitions.as_mut().expect("set by empty");
         transitions.rewards.extend_from_slice(&rewards);
@@ -194,7 +251,8 @@ pub fn save(demos: &Demonstrations, dir: &Path, dataset_id: &str) -> Result<()> 
         "minari_version": MINARI_VERSION,
     });
 
-    let partial = dir.with_extension("partial");
+    let name = dir.file_name().unwrap_or_default().to_string_lossy();
+    let partial = dir.with_file_name(format!(".{name}.partial-{}", crate::checkpoint::unique_suffix()));
     let _ = std::fs::remove_dir_all(&partial);
     let write = || -> Result<()> {
         std::fs::create_dir_all(partial.join("data"))?;

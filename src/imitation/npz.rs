@@ -38,14 +38,14 @@ pub fn parse_npy(bytes: &[u8], name: &str) -> Result<NpyArray> {
     let shape_text = &shape_text[1..shape_text.find(')').context("bad shape")?];
     let shape: Vec<usize> =
         shape_text.split(',').map(str::trim).filter(|s| !s.is_empty()).map(str::parse).collect::<Result<_, _>>()?;
-    let count: usize = shape.iter().product();
+    let count = shape.iter().try_fold(1usize, |n, &d| n.checked_mul(d)).context("shape overflows")?;
     let body = &bytes[start + header_len..];
     let width = match descr {
         "<f8" | "<i8" => 8,
         "<f4" | "<i4" => 4,
         other => bail!("{name}: dtype {other} is not supported (use float64 or float32)"),
     };
-    if body.len() < count * width {
+    if count.checked_mul(width).is_none_or(|bytes| body.len() < bytes) {
         bail!("{name}: truncated data ({} bytes for {count} values)", body.len());
     }
     let data = body[..count * width]
@@ -130,8 +130,5 @@ pub fn baselines_trajectories(path: &Path, obs_dim: usize, act_dim: usize) -> Re
         Some(r) => bail!("{shown}: ep_rets has {} entries for {} trajectories", r.data.len(), lengths.len()),
         None => vec![f64::NAN; lengths.len()],
     };
-    if let Some(i) = obs_out.iter().chain(&acs_out).position(|v| !v.is_finite()) {
-        bail!("{shown}: non-finite value in obs/acs at flat index {i}");
-    }
     Ok(Trajectories { obs: obs_out, actions: acs_out, lengths, returns })
 }

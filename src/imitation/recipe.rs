@@ -11,9 +11,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 
 use super::demos::Demonstrations;
+use crate::checkpoint::{Checkpoint, unique_suffix};
+use crate::eval::PolicyActor;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -29,19 +30,9 @@ pub struct Recipe {
     pub sha256: String,
 }
 
-/// sha256 over what a demonstrations file holds: the env id, then every trajectory's length
-/// and return and every pair, as little-endian f64 (lengths as u64).
+/// sha256 over what a demonstrations file holds ([`Demonstrations::content_sha256`]).
 pub fn content_sha256(demos: &Demonstrations) -> String {
-    let mut h = Sha256::new();
-    h.update(demos.env.as_bytes());
-    for (&len, &ret) in demos.episode_lengths.iter().zip(&demos.episode_returns) {
-        h.update((len as u64).to_le_bytes());
-        h.update(ret.to_le_bytes());
-    }
-    for v in demos.obs.iter().chain(&demos.actions) {
-        h.update(v.to_le_bytes());
-    }
-    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+    demos.content_sha256()
 }
 
 /// `<name>.recipe.toml` beside `<name>.safetensors`.
@@ -68,23 +59,32 @@ impl Recipe {
     /// Records the demonstrations the recipe describes, as stored: saved to `out` and read
     /// back. Fails, leaving `out` untouched, if their checksum is not the recipe's.
     pub fn rebuild(&self, out: &Path) -> Result<Demonstrations> {
-        let (task, actor, _) = crate::model::load_policy(&self.checkpoint)
-            .with_context(|| format!("loading the expert {} the recipe names", self.checkpoint.display()))?;
+        let shown = self.checkpoint.display().to_string();
+        let (task, actor) = Checkpoint::load(&self.checkpoint)
+            .map_err(anyhow::Error::from)
+            .and_then(|ckpt| PolicyActor::from_checkpoint(&ckpt, &shown))
+            .with_context(|| format!("loading the expert {shown} the recipe names"))?;
         let demos =
             Demonstrations::record(task, &actor, self.episodes, self.seed, self.stochastic, self.complete_only)?;
-        let partial = out.with_extension("rebuilding.safetensors");
-        demos.save(&partial, &self.source(), self.seed)?;
-        let stored = Demonstrations::load(&partial)?;
-        let got = content_sha256(&stored);
-        if got != self.sha256 {
+        // A name of this writer's own: processes on several hosts may rebuild into one folder.
+        let name = out.file_name().unwrap_or_default().to_string_lossy();
+        let partial = out.with_file_name(format!(".{name}.rebuilding-{}", unique_suffix()));
+        let checked = (|| -> Result<Demonstrations> {
+            demos.save(&partial, &self.source(), self.seed)?;
+            let stored = Demonstrations::load(&partial)?;
+            let got = content_sha256(&stored);
+            if got != self.sha256 {
+                bail!(
+                    "rebuilt demonstrations have sha256 {got}, but the recipe says {}: the expert {shown} or this \
+                     build differs from the one that wrote the recipe",
+                    self.sha256
+                );
+            }
+            Ok(stored)
+        })();
+        let stored = checked.inspect_err(|_| {
             let _ = std::fs::remove_file(&partial);
-            bail!(
-                "rebuilt demonstrations have sha256 {got}, but the recipe says {}: the expert {} or this build \
-                 differs from the one that wrote the recipe",
-                self.sha256,
-                self.checkpoint.display()
-            );
-        }
+        })?;
         std::fs::rename(&partial, out)
             .with_context(|| format!("moving the rebuilt demonstrations to {}", out.display()))?;
         Ok(stored)
@@ -99,16 +99,30 @@ impl Recipe {
 }
 
 /// Rebuilds missing demonstrations from the recipe beside them, if there is one, and says so.
+///
+/// Every cell of a grid or a cluster's job array may find them missing at once. The rebuild
+/// holds an exclusive `flock` on the recipe, and whoever gets it second finds the file there
+/// and records nothing.
 pub fn rebuild_if_missing(path: &Path) -> Result<()> {
     let recipe = recipe_path(path);
-    if !path.exists() && recipe.exists() {
-        eprintln!(
-            "{} is missing; rebuilding it from {} (this records every episode again)",
-            path.display(),
-            recipe.display()
-        );
-        Recipe::load(&recipe)?.rebuild(path)?;
+    if path.exists() || !recipe.exists() {
+        return Ok(());
     }
+    let lock = std::fs::File::open(&recipe).with_context(|| format!("reading {}", recipe.display()))?;
+    // SAFETY: flock on a file descriptor this function owns; blocks until the lock is free.
+    if unsafe { libc::flock(std::os::fd::AsRawFd::as_raw_fd(&lock), libc::LOCK_EX) } != 0 {
+        let err = std::io::Error::last_os_error();
+        bail!("cannot lock {} to rebuild {}: {err}", recipe.display(), path.display());
+    }
+    if path.exists() {
+        return Ok(());
+    }
+    eprintln!(
+        "{} is missing; rebuilding it from {} (this records every episode again)",
+        path.display(),
+        recipe.display()
+    );
+    Recipe::load(&recipe)?.rebuild(path)?;
     Ok(())
 }
 

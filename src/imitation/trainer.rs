@@ -16,13 +16,12 @@
 //! collects ahead as soon as the policy is updated. Each part draws from its own random stream,
 //! so the overlap changes no result (tested bit for bit).
 
-use std::io::Write;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use candle_core::DType;
 use rand::seq::index::sample;
 use rand::{Rng, SeedableRng};
@@ -32,9 +31,10 @@ use serde::{Deserialize, Serialize};
 use super::demos::Demonstrations;
 use super::discriminator::{DiscConfig, DiscStats, Discriminator, Likelihood, Pairs};
 use crate::checkpoint::{Checkpoint, CheckpointError};
-use crate::envs::{EnvSnapshot, Task};
+use crate::envs::Task;
+use crate::rl::rollout::SamplerState;
 use crate::rl::{Agent, AgentConfig, Rollout, Sampler};
-use crate::run::{RunError, RunLock, checkpoint_path, last_path, progress_bar, stop_requested, truncate_metrics};
+use crate::run::{Record, RunDir, drive, last_path};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
@@ -91,6 +91,12 @@ pub struct TrainOptions {
     pub seed: u64,
     pub out: PathBuf,
     pub resume: bool,
+    /// Delete a run already in `out` and start again (without it, such a run is refused
+    /// unless `resume`).
+    pub overwrite: bool,
+    /// Where the demonstrations came from, and how many of their trajectories are used: recorded
+    /// in the checkpoints, so that a resume finds them again.
+    pub demos_source: Option<(PathBuf, Option<usize>)>,
     pub workers: usize,
     pub progress: bool,
     /// Stop after this iteration even if the run is longer (for tests of resuming).
@@ -222,6 +228,10 @@ pub struct Trainer {
     /// The next iteration's rollout, collected ahead, with the sampler's state from before it
     /// (which a checkpoint records, so that a resumed run collects the same rollout again).
     ahead: Option<(Rollout, SamplerState)>,
+    /// sha256 of the demonstrations' content: a resume refuses other ones.
+    demos_sha256: String,
+    /// Where they came from (recorded in checkpoints, so that a resume finds them).
+    pub demos_source: Option<(PathBuf, Option<usize>)>,
 }
 
 /// When the trainer collects the next rollout ahead, beside the SVGD steps.
@@ -243,12 +253,6 @@ impl Drop for ClearOnDrop<'_> {
     fn drop(&mut self) {
         self.0.store(false, Ordering::Release);
     }
-}
-
-/// Where the sampler stands: every env's state and the action noise's stream.
-struct SamplerState {
-    envs: Vec<(EnvSnapshot, f64, usize)>,
-    rng: ChaCha8Rng,
 }
 
 impl Trainer {
@@ -295,6 +299,8 @@ impl Trainer {
             lookahead: Lookahead::WhenSvgdIsLonger,
             svgd_outlasts_policy,
             ahead: None,
+            demos_sha256: demos.content_sha256(),
+            demos_source: None,
         })
     }
 
@@ -356,7 +362,7 @@ impl Trainer {
             // Line 3 of the next iteration, with the updated policy.
             let ahead = match (&update, look_ahead) {
                 (Ok(_), true) => Some((|| -> Result<(Rollout, SamplerState)> {
-                    let before = SamplerState { envs: sampler.vec_env.snapshots(), rng: sampler.rng().clone() };
+                    let before = sampler.state();
                     // While the SVGD thread has a core, the envs step on this one alone.
                     sampler.vec_env.solo_while(Some(svgd_busy.clone()));
                     let next = sampler.collect(&agent.policy_weights()?, &agent.obs_norm, config.batch);
@@ -411,18 +417,9 @@ impl Trainer {
         self.agent.write_to(&mut ckpt)?;
         self.disc.write_to(&mut ckpt)?;
         // The sampler as it stood after this iteration: before a rollout collected ahead.
-        let (envs, sampler_rng) = match &self.ahead {
-            Some((_, before)) => (before.envs.clone(), before.rng.clone()),
-            None => (self.sampler.vec_env.snapshots(), self.sampler.rng().clone()),
-        };
-        for (i, (snap, ret, len)) in envs.iter().enumerate() {
-            ckpt.insert_vec(format!("sampler.env{i}.mujoco_state"), snap.mujoco_state.clone());
-            ckpt.insert_vec(format!("sampler.env{i}.obs"), snap.obs.clone());
-            ckpt.insert_vec(
-                format!("sampler.env{i}.carry"),
-                vec![snap.position[0], snap.position[1], snap.elapsed as f64, *ret, *len as f64],
-            );
-            ckpt.set_meta(&format!("sampler.env{i}.rng"), format!("{}:{}", hex(&snap.rng_seed), snap.rng_word_pos));
+        match &self.ahead {
+            Some((_, before)) => before.write_to(&mut ckpt),
+            None => self.sampler.state().write_to(&mut ckpt),
         }
         ckpt.set_meta("config", serde_json::to_string(&self.config)?);
         ckpt.set_meta("particles", self.config.disc.particles);
@@ -432,7 +429,13 @@ impl Trainer {
         ckpt.set_meta("wall_s", self.wall_s);
         ckpt.set_meta("rng_word_pos", self.rng.get_word_pos());
         ckpt.set_meta("disc_rng_word_pos", self.disc_rng.get_word_pos());
-        ckpt.set_meta("sampler_rng_word_pos", sampler_rng.get_word_pos());
+        ckpt.set_meta("demos_sha256", &self.demos_sha256);
+        if let Some((path, trajectories)) = &self.demos_source {
+            ckpt.set_meta("demos", path.display());
+            if let Some(n) = trajectories {
+                ckpt.set_meta("demos_trajectories", n);
+            }
+        }
         Ok(ckpt)
     }
 
@@ -457,32 +460,22 @@ impl Trainer {
             true,
         )?;
 
-        let mut snapshots = Vec::new();
-        for i in 0..t.config.n_envs {
-            let state = ckpt
-                .tensors
-                .get(&format!("sampler.env{i}.mujoco_state"))
-                .ok_or_else(|| mismatch(format!("no state of env {i}")))?;
-            let carry = ckpt.tensor(&format!("sampler.env{i}.carry"), 5, path)?;
-            let (seed_hex, word_pos) = meta(&format!("sampler.env{i}.rng"))?
-                .split_once(':')
-                .ok_or_else(|| mismatch(format!("bad rng of env {i}")))?;
-            let snap = EnvSnapshot {
-                mujoco_state: state.data.clone(),
-                obs: ckpt.tensor(&format!("sampler.env{i}.obs"), spec.obs_dim, path)?.to_vec(),
-                position: [carry[0], carry[1]],
-                elapsed: carry[2] as usize,
-                rng_seed: unhex(seed_hex).ok_or_else(|| mismatch(format!("bad rng seed of env {i}")))?,
-                rng_word_pos: word_pos.parse()?,
-            };
-            snapshots.push((snap, carry[3], carry[4] as usize));
+        if let Some(trained_on) = ckpt.meta("demos_sha256")
+            && trained_on != t.demos_sha256
+        {
+            bail!(
+                "{path} was trained on other demonstrations (sha256 {trained_on}) than these ({}); pass the --demos \
+                 and --trajectories it was trained with{}",
+                t.demos_sha256,
+                ckpt.meta("demos").map(|d| format!(" (it records --demos {d})")).unwrap_or_default()
+            );
         }
-        t.sampler.vec_env.restore(&snapshots)?;
+        t.sampler.read_state(ckpt, path)?;
+        t.demos_source = ckpt
+            .meta("demos")
+            .map(|d| (PathBuf::from(d), ckpt.meta("demos_trajectories").and_then(|n| n.parse().ok())));
         t.rng.set_word_pos(meta("rng_word_pos")?.parse()?);
         t.disc_rng.set_word_pos(meta("disc_rng_word_pos")?.parse()?);
-        let mut sampler_rng = t.sampler.rng().clone();
-        sampler_rng.set_word_pos(meta("sampler_rng_word_pos")?.parse()?);
-        t.sampler.set_rng(sampler_rng);
         t.iteration = meta("iteration")?.parse()?;
         t.env_steps = meta("env_steps")?.parse()?;
         t.wall_s = meta("wall_s")?.parse()?;
@@ -490,76 +483,45 @@ impl Trainer {
     }
 }
 
-fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
-}
+impl crate::run::Training for Trainer {
+    type Stats = IterationStats;
+    const METRICS_HEADER: &'static str = METRICS_HEADER;
 
-fn unhex(s: &str) -> Option<[u8; 32]> {
-    let mut out = [0u8; 32];
-    if s.len() != 64 {
-        return None;
+    fn iteration(&self) -> usize {
+        self.iteration
     }
-    for (i, o) in out.iter_mut().enumerate() {
-        *o = u8::from_str_radix(&s[2 * i..2 * i + 2], 16).ok()?;
-    }
-    Some(out)
-}
 
-/// Runs (or resumes) a training into `opts.out`: `metrics.csv`, `ckpt-<iter>.safetensors` and
-/// `last.safetensors`. The folder is locked for the run's life ([`RunLock`]); a stop signal
-/// ends it after the current iteration with its checkpoint written ([`RunError::Stopped`]).
-pub fn train(
-    task: &'static dyn Task,
-    demos: &Demonstrations,
-    config: ImitationConfig,
-    opts: &TrainOptions,
-) -> Result<PathBuf> {
-    let last = last_path(&opts.out);
-    let metrics_path = opts.out.join("metrics.csv");
-    // The trainer checks its inputs first, so a refused run leaves no output folder behind, and
-    // it writes nothing before it holds the folder's lock.
-    let _lock;
-    let mut trainer = if opts.resume && last.exists() {
-        _lock = RunLock::acquire(&opts.out)?;
-        let ckpt = Checkpoint::load(&last)?;
-        let mut t = Trainer::resume(&ckpt, &last.display().to_string(), demos, opts.workers)?;
-        if let Some(n) = opts.extend_to {
-            if n < t.iteration {
-                bail!(
-                    "{} is at iteration {}; it cannot be shortened to {n} (pass --iters {} or more)",
-                    last.display(),
-                    t.iteration,
-                    t.iteration
-                );
-            }
-            t.config.iterations = n;
-        }
-        truncate_metrics(&metrics_path, t.iteration, METRICS_HEADER)?;
-        t
-    } else {
-        let t = Trainer::new(task, demos, config, opts.seed, opts.workers)?;
-        std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
-        _lock = RunLock::acquire(&opts.out)?;
-        std::fs::write(&metrics_path, format!("{METRICS_HEADER}\n"))?;
-        t
-    };
-    let total = trainer.config.iterations;
-    let end = opts.stop_after.map_or(total, |s| s.min(total));
-    let mut metrics = std::fs::OpenOptions::new().append(true).open(&metrics_path)?;
-    let bar = progress_bar(opts.progress, total as u64, trainer.iteration as u64);
-    let wall_before = trainer.wall_s;
-    let start = Instant::now();
-    while trainer.iteration < end {
-        let s = trainer.iterate()?;
-        trainer.wall_s = wall_before + start.elapsed().as_secs_f64();
-        let checkpointing = trainer.iteration % trainer.config.checkpoint_every == 0 || trainer.iteration == end;
-        let eval_return = if checkpointing { trainer.evaluate(CURVE_EPISODES)? } else { f64::NAN };
-        writeln!(
-            metrics,
+    fn planned_iterations(&self) -> usize {
+        self.config.iterations
+    }
+
+    fn finished(&self) -> bool {
+        self.iteration >= self.config.iterations
+    }
+
+    fn checkpoint_due(&self) -> bool {
+        self.iteration.is_multiple_of(self.config.checkpoint_every)
+    }
+
+    fn wall_s(&self) -> f64 {
+        self.wall_s
+    }
+
+    fn set_wall_s(&mut self, wall_s: f64) {
+        self.wall_s = wall_s;
+    }
+
+    fn iterate(&mut self) -> Result<IterationStats> {
+        Trainer::iterate(self)
+    }
+
+    fn record(&mut self, s: &IterationStats, checkpointing: bool) -> Result<Record> {
+        let eval_return = if checkpointing { self.evaluate(CURVE_EPISODES)? } else { f64::NAN };
+        let row = format!(
             "{},{},{:.3},{:.3},{:.5},{:.6},{:.4},{:.5},{},{:.4},{:.4},{:.3}",
-            trainer.iteration,
-            trainer.env_steps,
-            trainer.wall_s,
+            self.iteration,
+            self.env_steps,
+            self.wall_s,
             s.mean_return,
             s.disc.loss,
             s.kl,
@@ -569,27 +531,68 @@ pub fn train(
             s.disc.expert_accuracy,
             s.disc.agent_accuracy,
             eval_return
-        )?;
-        bar.set_message(format!("return {:.1}", s.mean_return));
-        bar.inc(1);
-        if checkpointing {
-            metrics.flush()?;
-            let mut ckpt = trainer.checkpoint()?;
-            ckpt.set_meta("eval_return", eval_return);
-            ckpt.save(&checkpoint_path(&opts.out, trainer.iteration))?;
-            ckpt.save(&last)?;
-        }
-        if let Some(signal) = stop_requested() {
-            // Between iterations: the row just written and the checkpoint agree, and a resume
-            // carries on from here exactly.
-            if !checkpointing {
-                metrics.flush()?;
-                trainer.checkpoint()?.save(&last)?;
-            }
-            bar.finish_and_clear();
-            return Err(RunError::Stopped { signal, iteration: trainer.iteration }.into());
-        }
+        );
+        let checkpoint_meta = if checkpointing { vec![("eval_return", eval_return.to_string())] } else { vec![] };
+        Ok(Record { row, message: format!("return {:.1}", s.mean_return), checkpoint_meta })
     }
-    bar.finish_and_clear();
+
+    fn checkpoint(&self) -> Result<Checkpoint> {
+        Trainer::checkpoint(self)
+    }
+}
+
+/// Runs (or resumes) a training into `opts.out`: `metrics.csv`, `ckpt-<iter>.safetensors` and
+/// `last.safetensors`. The folder is locked for the run's life ([`RunDir`]); a stop signal
+/// ends it after the current iteration with its checkpoint written ([`crate::run::RunError::Stopped`]).
+pub fn train(
+    task: &'static dyn Task,
+    demos: &Demonstrations,
+    config: ImitationConfig,
+    opts: &TrainOptions,
+) -> Result<PathBuf> {
+    let dir = RunDir::open(&opts.out, opts.resume, opts.overwrite)?;
+    train_in(dir, task, demos, config, opts)
+}
+
+/// [`train`] in a run folder already opened (the command line opens it before it loads the
+/// demonstrations, so that a second writer is refused at once).
+pub fn train_in(
+    dir: RunDir,
+    task: &'static dyn Task,
+    demos: &Demonstrations,
+    config: ImitationConfig,
+    opts: &TrainOptions,
+) -> Result<PathBuf> {
+    let last = last_path(&dir.path);
+    let built = if dir.resuming {
+        Checkpoint::load(&last).map_err(anyhow::Error::from).and_then(|ckpt| {
+            let mut t = Trainer::resume(&ckpt, &last.display().to_string(), demos, opts.workers)?;
+            if let Some(n) = opts.extend_to {
+                if n < t.iteration {
+                    bail!(
+                        "{} is at iteration {}; it cannot be shortened to {n} (pass --iters {} or more)",
+                        last.display(),
+                        t.iteration,
+                        t.iteration
+                    );
+                }
+                t.config.iterations = n;
+            }
+            Ok(t)
+        })
+    } else {
+        Trainer::new(task, demos, config, opts.seed, opts.workers)
+    };
+    let mut trainer = match built {
+        Ok(t) => t,
+        Err(e) => {
+            dir.abandon();
+            return Err(e);
+        }
+    };
+    if opts.demos_source.is_some() {
+        trainer.demos_source = opts.demos_source.clone();
+    }
+    drive(&mut trainer, &dir, opts.progress, opts.stop_after)?;
     Ok(last)
 }

@@ -51,9 +51,22 @@ impl Kernel {
     }
 }
 
-/// How many values a `rows × cols` matrix at (row, column) `strides` spans.
+/// How many values a `rows × cols` matrix at (row, column) `strides` spans. Panics where that
+/// does not fit a `usize` (or the matrix is empty), rather than wrapping to a small extent that
+/// the GEMM's bounds checks would then wave through.
 pub fn strided_len((row_stride, col_stride): (usize, usize), rows: usize, cols: usize) -> usize {
-    (rows - 1) * row_stride + (cols - 1) * col_stride + 1
+    let span = |n: usize, stride: usize| n.checked_sub(1).and_then(|n| n.checked_mul(stride));
+    span(rows, row_stride)
+        .zip(span(cols, col_stride))
+        .and_then(|(r, c)| r.checked_add(c)?.checked_add(1))
+        .unwrap_or_else(|| {
+            panic!("a {rows}×{cols} matrix at strides ({row_stride}, {col_stride}) has no extent in memory")
+        })
+}
+
+/// m×n, the outputs of an `[m×k]·[k×n]` product, checked not to overflow.
+fn output_len((m, n, _): (usize, usize, usize)) -> usize {
+    m.checked_mul(n).unwrap_or_else(|| panic!("a {m}×{n} product does not fit in memory"))
 }
 
 /// `dst = lhs[m×k] · rhs[k×n]`, `dst` row-major `[m×n]`, the inputs given by their (row, column)
@@ -125,7 +138,7 @@ pub fn gemm_into<T: Float>(
     rhs: &[T],
     rhs_strides: (usize, usize),
 ) {
-    assert!(dst.len() >= dims.0 * dims.1);
+    assert!(dst.len() >= output_len(dims));
     // SAFETY: `dst` holds m×n values and, borrowed mutably, aliases neither input.
     unsafe { gemm_raw(Kernel::Auto, dims, dst.as_mut_ptr(), lhs, lhs_strides, rhs, rhs_strides) }
 }
@@ -140,7 +153,7 @@ pub fn gemm_new<T: Float>(
     rhs: &[T],
     rhs_strides: (usize, usize),
 ) -> Vec<T> {
-    let len = dims.0 * dims.1;
+    let len = output_len(dims);
     let mut dst: Vec<T> = Vec::with_capacity(len);
     // SAFETY: `dst` has room for m×n values and is new, so it aliases neither input; the GEMM
     // writes all of them before `set_len` exposes them.
@@ -178,7 +191,7 @@ mod avx512 {
 
     /// The depth the crate's kernels sum in one go. It computes a row-major product transposed
     /// (its m is our n), and sizes the depth block from the caches, as here.
-    fn depth_block(m: usize, n: usize, k: usize) -> usize {
+    pub(super) fn depth_block(m: usize, n: usize, k: usize) -> usize {
         let (crate_m, crate_n) = (n, m);
         if crate_m <= 64 && crate_n <= 64 {
             k.min(512)
@@ -357,6 +370,10 @@ mod tests {
             shapes.push(((m, n, k), (k, 1), (n, 1)));
         }
         let mut checked = 0;
+        // The kernel must split its sums where the crate does; at least one shape must be split
+        // on this CPU (its caches size the blocks), or the test checks no split at all.
+        let split = shapes.iter().filter(|((m, n, k), _, _)| avx512::depth_block(*m, *n, *k) < *k).count();
+        assert!(split > 0, "no shape's depth is split into blocks on this CPU's cache sizes");
         for ((m, n, k), ls, rs) in shapes {
             let lhs: Vec<f32> = (0..strided_len(ls, m, k)).map(|_| rng.random_range(-1.0..1.0)).collect();
             let rhs: Vec<f32> = (0..strided_len(rs, k, n)).map(|_| rng.random_range(-1.0..1.0)).collect();
@@ -370,6 +387,7 @@ mod tests {
             checked += 1;
         }
         assert_eq!(checked, 59);
+        eprintln!("{split} of the {checked} shapes have their depth split into blocks on this CPU");
         // And both are the product: against an f64 reference within f32 rounding.
         let (m, n, k) = (50, 40, 3000);
         let lhs: Vec<f32> = (0..m * k).map(|_| rng.random_range(-1.0..1.0)).collect();
@@ -385,5 +403,22 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// Shapes whose sizes overflow are refused by the safe functions, not wrapped into a small
+    /// allocation that the kernel would then write past.
+    #[test]
+    fn overflowing_shapes_panic_instead_of_writing_out_of_bounds() {
+        let (lhs, rhs) = (vec![1.0f32; 4], vec![1.0f32; 4]);
+        let huge = usize::MAX / 2 + 1;
+        for (dims, ls, rs) in
+            [((huge, 2, 1), (1, 1), (1, 1)), ((2, 2, 2), (huge, 1), (1, 1)), ((2, 2, 2), (1, 1), (1, huge))]
+        {
+            let caught = std::panic::catch_unwind(|| gemm_new(Kernel::GemmCrate, dims, &lhs, ls, &rhs, rs));
+            assert!(caught.is_err(), "{dims:?} at strides {ls:?}, {rs:?} was not refused");
+        }
+        let mut dst = vec![0.0f32; 4];
+        let caught = std::panic::catch_unwind(move || gemm_into((huge, 2, 1), &mut dst, &lhs, (1, 1), &rhs, (1, 1)));
+        assert!(caught.is_err());
     }
 }

@@ -10,5 +10,5 @@ pub mod value;
 
 pub use agent::{Agent, AgentConfig, UpdateStats};
 pub use gae::gae;
-pub use rollout::{Rollout, Sampler};
+pub use rollout::{Rollout, Sampler, SamplerState};
 pub use trpo::{TrpoConfig, TrpoStats, conjugate_gradient, fisher_vector_product, line_search, trpo_step};

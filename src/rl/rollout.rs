@@ -4,7 +4,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::envs::{EnvError, Task, VecEnv};
+use crate::checkpoint::{Checkpoint, CheckpointError};
+use crate::envs::{EnvError, EnvSnapshot, Task, VecEnv};
 use crate::nn::RunningNorm;
 use crate::nn::inference::PolicyWeights;
 
@@ -71,6 +72,46 @@ impl Rollout {
     }
 }
 
+/// Where a [`Sampler`] stands: every env's state (with its episode's return and length so far)
+/// and the action noise's stream.
+#[derive(Clone)]
+pub struct SamplerState {
+    pub envs: Vec<(EnvSnapshot, f64, usize)>,
+    pub rng: ChaCha8Rng,
+}
+
+impl SamplerState {
+    /// Tensors `sampler.env<i>.{mujoco_state,obs,carry}` and metadata `sampler.env<i>.rng`,
+    /// `sampler_rng_word_pos`.
+    pub fn write_to(&self, ckpt: &mut Checkpoint) {
+        for (i, (snap, ret, len)) in self.envs.iter().enumerate() {
+            ckpt.insert_vec(format!("sampler.env{i}.mujoco_state"), snap.mujoco_state.clone());
+            ckpt.insert_vec(format!("sampler.env{i}.obs"), snap.obs.clone());
+            ckpt.insert_vec(
+                format!("sampler.env{i}.carry"),
+                vec![snap.position[0], snap.position[1], snap.elapsed as f64, *ret, *len as f64],
+            );
+            ckpt.set_meta(&format!("sampler.env{i}.rng"), format!("{}:{}", hex(&snap.rng_seed), snap.rng_word_pos));
+        }
+        ckpt.set_meta("sampler_rng_word_pos", self.rng.get_word_pos());
+    }
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+fn unhex(s: &str) -> Option<[u8; 32]> {
+    let mut out = [0u8; 32];
+    if s.len() != 64 {
+        return None;
+    }
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = u8::from_str_radix(s.get(2 * i..2 * i + 2)?, 16).ok()?;
+    }
+    Some(out)
+}
+
 /// Steps a [`VecEnv`] with a stochastic Gaussian policy. Episodes carry over from one batch
 /// to the next; a batch's unfinished tail is bootstrapped from `next_obs`.
 pub struct Sampler {
@@ -89,12 +130,41 @@ impl Sampler {
         Ok(Self { vec_env, rng, low, high })
     }
 
-    pub fn rng(&self) -> &ChaCha8Rng {
-        &self.rng
+    /// Where the sampler stands, to be written into a checkpoint.
+    pub fn state(&self) -> SamplerState {
+        SamplerState { envs: self.vec_env.snapshots(), rng: self.rng.clone() }
     }
 
-    pub fn set_rng(&mut self, rng: ChaCha8Rng) {
-        self.rng = rng;
+    /// Puts the sampler back where [`SamplerState::write_to`] recorded it. The sampler must have
+    /// been made with the seed of the one recorded (the action noise's stream keeps only its
+    /// position).
+    pub fn read_state(&mut self, ckpt: &Checkpoint, path: &str) -> anyhow::Result<()> {
+        let mismatch = |reason: String| CheckpointError::Mismatch { path: path.into(), reason };
+        let meta = |k: &str| ckpt.meta(k).ok_or_else(|| mismatch(format!("no {k} in its metadata")));
+        let obs_dim = self.vec_env.spec().obs_dim;
+        let mut snapshots = Vec::new();
+        for i in 0..self.vec_env.num_envs() {
+            let state = ckpt
+                .tensors
+                .get(&format!("sampler.env{i}.mujoco_state"))
+                .ok_or_else(|| mismatch(format!("no state of env {i}")))?;
+            let carry = ckpt.tensor(&format!("sampler.env{i}.carry"), 5, path)?;
+            let (seed_hex, word_pos) = meta(&format!("sampler.env{i}.rng"))?
+                .split_once(':')
+                .ok_or_else(|| mismatch(format!("bad rng of env {i}")))?;
+            let snap = EnvSnapshot {
+                mujoco_state: state.data.clone(),
+                obs: ckpt.tensor(&format!("sampler.env{i}.obs"), obs_dim, path)?.to_vec(),
+                position: [carry[0], carry[1]],
+                elapsed: carry[2] as usize,
+                rng_seed: unhex(seed_hex).ok_or_else(|| mismatch(format!("bad rng seed of env {i}")))?,
+                rng_word_pos: word_pos.parse()?,
+            };
+            snapshots.push((snap, carry[3], carry[4] as usize));
+        }
+        self.vec_env.restore(&snapshots)?;
+        self.rng.set_word_pos(meta("sampler_rng_word_pos")?.parse()?);
+        Ok(())
     }
 
     /// Draws at least `min_steps` env steps (rounded up to a multiple of the env count).
