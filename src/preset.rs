@@ -201,6 +201,8 @@ mod tests {
             assert_eq!(agent.value_epochs, bgail.agent.value_epochs, "{id}");
             assert_eq!((agent.gamma, agent.lambda), (bgail.agent.gamma, bgail.agent.lambda), "{id}");
             assert_eq!(agent.trpo, bgail.agent.trpo, "{id}");
+            assert_eq!((agent.norm_floor, disc.norm_floor), (bgail.agent.norm_floor, bgail.disc.norm_floor), "{id}");
+            assert_eq!(agent.norm_floor, crate::nn::StdFloor::default(), "{id}: what a config without the field means");
             assert_eq!(
                 (disc.particles, disc.lr, disc.updates, disc.entropy_bonus, disc.likelihood),
                 (

@@ -126,23 +126,27 @@ impl RunLock {
         // SAFETY: flock on a file descriptor this function owns.
         if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
             let err = std::io::Error::last_os_error();
-            return Err(match err.raw_os_error() {
-                Some(libc::EWOULDBLOCK) => {
-                    let mut text = String::new();
-                    let _ = file.read_to_string(&mut text);
-                    RunError::Busy { dir: shown, holder: LockHolder::parse(&text) }
-                }
-                Some(libc::ENOSYS | libc::EOPNOTSUPP | libc::ENOLCK) => {
-                    RunError::LockUnsupported { dir: shown, source: err }
-                }
-                _ => lock_err(err),
-            });
+            if err.raw_os_error() == Some(libc::EWOULDBLOCK) {
+                let mut text = String::new();
+                let _ = file.read_to_string(&mut text);
+                return Err(RunError::Busy { dir: shown, holder: LockHolder::parse(&text) });
+            }
+            return Err(lock_failure(shown, err));
         }
         file.set_len(0)
             .and_then(|()| file.rewind())
             .and_then(|()| writeln!(file, "{}:{}", hostname(), std::process::id()))
             .map_err(lock_err)?;
         Ok(Self { _file: file })
+    }
+}
+
+/// Why `flock` failed, other than the lock being held: on a filesystem without `flock`
+/// support (Lustre without `-o flock`, NFS without a lock manager) that is said plainly.
+fn lock_failure(dir: String, err: std::io::Error) -> RunError {
+    match err.raw_os_error() {
+        Some(libc::ENOSYS | libc::EOPNOTSUPP | libc::ENOLCK) => RunError::LockUnsupported { dir, source: err },
+        _ => RunError::Lock { dir, source: err },
     }
 }
 
@@ -523,4 +527,52 @@ pub fn progress_bar(show: bool, len: u64, pos: u64) -> ProgressBar {
     );
     bar.set_position(pos);
     bar
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_lock_names_its_holder_by_host_and_pid() {
+        assert_eq!(LockHolder::parse("node7:4242\n"), Some(LockHolder { host: Some("node7".into()), pid: 4242 }));
+        // Folders locked before the host was written.
+        assert_eq!(LockHolder::parse("4242"), Some(LockHolder { host: None, pid: 4242 }));
+        assert_eq!(LockHolder::parse("node7:4242").unwrap().to_string(), "pid 4242 on node7");
+        assert_eq!(LockHolder::parse("garbage"), None);
+    }
+
+    /// Lustre mounted without `-o flock` answers ENOSYS: the error says what to do about it, and
+    /// the grid stops on it instead of failing every cell alike.
+    #[test]
+    fn a_filesystem_without_flock_is_a_clear_error() {
+        for errno in [libc::ENOSYS, libc::EOPNOTSUPP, libc::ENOLCK] {
+            let err = lock_failure("/lustre/run".into(), std::io::Error::from_raw_os_error(errno));
+            assert!(matches!(err, RunError::LockUnsupported { .. }), "{errno}");
+            let text = err.to_string();
+            assert!(text.contains("does not support flock") && text.contains("-o flock"), "{text}");
+            assert_eq!(err.exit_code(), 1);
+        }
+        let other = lock_failure("/run".into(), std::io::Error::from_raw_os_error(libc::EACCES));
+        assert!(matches!(other, RunError::Lock { .. }));
+    }
+
+    /// Temporary names never collide across hosts sharing a filesystem, or across PID
+    /// namespaces on one host (the random word).
+    #[test]
+    fn temporary_names_carry_host_pid_and_a_random_word() {
+        let (a, b) = (crate::checkpoint::unique_suffix(), crate::checkpoint::unique_suffix());
+        assert_ne!(a, b);
+        assert!(a.starts_with(&format!("{}-{}-", hostname(), std::process::id())), "{a}");
+    }
+
+    #[test]
+    fn run_files_are_what_a_training_writes() {
+        for name in ["metrics.csv", "eval.json", "last.safetensors", "ckpt-25.safetensors", "events.out.tfevents.1.x"] {
+            assert!(is_run_file(name), "{name}");
+        }
+        for name in ["train.log", ".lock", "notes.txt", "ckpt-25.json"] {
+            assert!(!is_run_file(name), "{name}");
+        }
+    }
 }

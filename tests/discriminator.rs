@@ -209,10 +209,16 @@ fn class_means_balance_unequal_classes_and_the_entropy_bonus_is_the_bernoulli_en
     }
 }
 
-/// Eq. 19 on the agent's pieces of episodes: each piece's summed log-likelihood is weighed by
-/// length / |piece|, so a 2-step and a 50-step piece of identical pairs count alike. A plain sum
-/// would make the 2-step piece dominate the log-sum-exp (log Σ exp ≈ its sum, 25 times less
+/// Eq. 19 on the agent's segments of a batch: each one's summed log-likelihood is weighed by
+/// length / |segment|, so a 2-step and a 50-step segment of identical pairs count alike. A plain
+/// sum would make the 2-step one dominate the log-sum-exp (log Σ exp ≈ its sum, 25 times less
 /// negative than the other's).
+///
+/// The trainer weighs every agent segment, complete episodes too. Say the 2-step segment is an
+/// episode that fell and ended inside the batch, and the 50-step one a piece cut at the batch's
+/// edge: weighing only the piece would set the fall's raw sum against a piece standing for a whole
+/// episode, and the fall would decide the log-sum-exp as surely as with no weights at all. Weighed
+/// alike, the two count by their per-step likelihood, which is what tells agent from expert.
 #[test]
 fn eq19_weighs_pieces_of_episodes_so_their_length_does_not_decide() {
     let mut rng = ChaCha8Rng::seed_from_u64(8);
@@ -236,6 +242,11 @@ fn eq19_weighs_pieces_of_episodes_so_their_length_does_not_decide() {
         assert!((ours[k] - direct).abs() < 1e-10, "particle {k}: {} vs {direct}", ours[k]);
         let biased = lse(&[2.0 * per_step, 50.0 * per_step]) + lse(&fe);
         assert!((ours[k] - biased).abs() > 1e-3, "particle {k}: the pieces' raw sums decide");
+        // Weighing only the cut piece: the complete 2-step episode still takes nearly all of the
+        // log-sum-exp's weight, as with raw sums.
+        let pieces_only = [2.0 * per_step, length * per_step];
+        let weight_of_fall = (pieces_only[0] - lse(&pieces_only)).exp();
+        assert!(weight_of_fall > 0.9, "particle {k}: the fall weighs {weight_of_fall} (per step {per_step})");
     }
 }
 

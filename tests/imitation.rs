@@ -83,8 +83,15 @@ fn one_particle_svgd_step_is_adam_ascent() {
             assert!((a - b).abs() < 1e-13, "step {t}: {a} vs {b}");
         }
     }
-    // The first step moves each coordinate by lr along its gradient's sign.
-    assert!((ours[0][0] - reference[0]).abs() < 1e-13 && reference[0] != 1.0);
+    // Adam's first step is lr along each gradient's sign, whatever its size (m̂ = g, v̂ = g²).
+    let mut first = Svgd::new(1, 3, lr);
+    let mut x = vec![vec![1.0, 2.0, 3.0]];
+    first.svgd_step(&mut x, std::slice::from_ref(&grads[0]));
+    for (j, (moved, g)) in x[0].iter().zip(&grads[0]).enumerate() {
+        let start = [1.0, 2.0, 3.0][j];
+        let expected = lr * g / (g.abs() + eps);
+        assert!((moved - start - expected).abs() < 1e-15, "coordinate {j}: moved {} for {expected}", moved - start);
+    }
 }
 
 fn demos() -> Demonstrations {

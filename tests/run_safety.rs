@@ -43,16 +43,24 @@ fn wait_for(what: &str, timeout: Duration, mut ready: impl FnMut() -> bool) {
     }
 }
 
-/// Every file of a folder, by name, with its bytes.
-fn snapshot(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+/// Every file of a folder but its lock (which each locker rewrites with its own host and pid),
+/// by name, with a digest of its bytes.
+fn snapshot(dir: &Path) -> BTreeMap<String, u64> {
+    use std::hash::{Hash, Hasher};
     let mut files = BTreeMap::new();
     for entry in std::fs::read_dir(dir).unwrap() {
         let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        if name == ".lock" {
+            continue;
+        }
         if path.is_file() {
-            files.insert(path.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&path).unwrap());
+            let mut h = std::collections::hash_map::DefaultHasher::new();
+            std::fs::read(&path).unwrap().hash(&mut h);
+            files.insert(name, h.finish());
         } else if path.is_dir() {
-            for (name, bytes) in snapshot(&path) {
-                files.insert(format!("{}/{name}", path.file_name().unwrap().to_string_lossy()), bytes);
+            for (inner, digest) in snapshot(&path) {
+                files.insert(format!("{name}/{inner}"), digest);
             }
         }
     }
@@ -86,7 +94,8 @@ fn a_second_trainer_on_a_folder_in_use_is_refused_at_once_and_changes_nothing() 
     let root = common::fresh_dir("safety", "busy");
     let cell = root.join("hopper/gail-s0");
     let mut first = long_training(&cell);
-    wait_for("the first trainer's rows", Duration::from_secs(60), || metric_rows(&cell) >= 2);
+    // Past its first checkpoint, so that a second trainer with --resume would find one to load.
+    wait_for("the first trainer's checkpoint", Duration::from_secs(120), || zoo::run::last_path(&cell).exists());
     // Frozen, the holder writes nothing while the others try.
     signal(first.id(), libc::SIGSTOP);
     let before = snapshot(&cell);
@@ -102,7 +111,8 @@ fn a_second_trainer_on_a_folder_in_use_is_refused_at_once_and_changes_nothing() 
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(zoo::run::EXIT_BUSY as i32), "{stderr}");
         assert!(took < Duration::from_secs(1), "refused after {took:?}");
-        assert!(stderr.contains(&format!("pid {}", first.id())) && stderr.contains("in use"), "{stderr}");
+        let holder = format!("pid {} on {}", first.id(), zoo::run::hostname());
+        assert!(stderr.contains(&holder) && stderr.contains("in use"), "{stderr}");
         assert_eq!(snapshot(&cell), before, "a refused trainer changed the folder");
     }
     // A grid whose cell is in use reports it busy, not failed, and leaves it alone.
@@ -367,4 +377,317 @@ fn sigterm_to_serve_under_load_answers_the_requests_in_flight_then_exits_0() {
     let answered: usize = load.into_iter().map(|h| h.join().unwrap()).sum();
     assert!(answered > 0, "the load got answers before the stop");
     assert!(std::net::TcpStream::connect(&addr).is_err(), "the server stopped listening");
+}
+
+fn train_args<'a>(out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec!["train", "--algo", "gail", "--batch", "200", "--seed", "3", "--out", out.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    args
+}
+
+/// Forgetting `--resume` is the mistake anyone makes: it must not wipe the run. `--overwrite`
+/// says it is meant, and then nothing of the old run is left beside the new one.
+#[test]
+fn train_without_resume_refuses_a_folder_that_holds_a_run_and_overwrite_starts_it_again() {
+    let run = common::fresh_dir("safety", "wipe");
+    let out = zoo_cmd(&train_args(&run, &["--iters", "30"])).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let before = snapshot(&run);
+    assert!(before.contains_key("ckpt-25.safetensors") && before.contains_key("ckpt-30.safetensors"));
+
+    let out = zoo_cmd(&train_args(&run, &["--iters", "1"])).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("already holds a run (metrics.csv with 30 rows, 3 checkpoint(s))")
+            && stderr.contains("--resume")
+            && stderr.contains("--overwrite"),
+        "{stderr}"
+    );
+    assert_eq!(snapshot(&run), before, "the refused run changed the folder");
+
+    let out = zoo_cmd(&train_args(&run, &["--iters", "1", "--overwrite"])).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let after = snapshot(&run);
+    let names: Vec<&String> = after.keys().collect();
+    assert_eq!(names, ["ckpt-1.safetensors", "last.safetensors", "metrics.csv"], "{names:?}");
+    assert_eq!(metric_rows(&run), 1);
+    assert_eq!(checkpoint_iteration(&zoo::run::last_path(&run)), 1);
+}
+
+/// A resumed run keeps its settings. A flag that says otherwise is refused, naming it, and
+/// changes nothing; flags that agree, or none at all, continue the run.
+#[test]
+fn resume_refuses_flags_that_contradict_the_run_and_takes_the_rest_from_its_checkpoint() {
+    let run = common::fresh_dir("safety", "contradict");
+    let out = zoo_cmd(&train_args(&run, &["--iters", "2"])).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let before = snapshot(&run);
+    let contradictions: [(&[&str], &str); 9] = [
+        (&["--algo", "bgail"], "--algo bgail contradicts the run"),
+        (&["--batch", "5000"], "--batch 5000 contradicts the run"),
+        (&["--particles", "5"], "--particles 5 contradicts the run"),
+        (&["--seed", "9"], "--seed 9 contradicts the run"),
+        (&["--likelihood", "log-sum-exp"], "--likelihood log-sum-exp contradicts the run"),
+        (&["--norm-floor", "baselines"], "--norm-floor baselines contradicts the run"),
+        (&["--true-reward"], "--true-reward set contradicts the run"),
+        (&["--env", "walker2d"], "--env walker2d contradicts the run"),
+        (&["--trajectories", "3"], "was trained on other demonstrations"),
+    ];
+    for (flags, expected) in contradictions {
+        let mut args = vec!["train", "--out", run.to_str().unwrap(), "--resume", "--iters", "27"];
+        args.extend_from_slice(flags);
+        let out = zoo_cmd(&args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{flags:?}: {stderr}");
+        assert!(stderr.contains(expected), "{flags:?}: {stderr}");
+        assert_eq!(snapshot(&run), before, "{flags:?} changed the folder");
+    }
+    // Agreeing flags, then none: the run goes on as GAIL at 200 pairs, seed 3.
+    let out = zoo_cmd(&train_args(&run, &["--iters", "3", "--resume"])).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = zoo_cmd(&["train", "--out", run.to_str().unwrap(), "--resume", "--iters", "4"]).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success() && stdout.contains("gail on Hopper-v5"), "{stdout}");
+    assert_eq!(metric_rows(&run), 4);
+    let straight = common::fresh_dir("safety", "contradict-straight");
+    let out = zoo_cmd(&train_args(&straight, &["--iters", "4"])).output().unwrap();
+    assert!(out.status.success());
+    let (a, b) = (
+        zoo::checkpoint::Checkpoint::load(&zoo::run::last_path(&straight)).unwrap(),
+        zoo::checkpoint::Checkpoint::load(&zoo::run::last_path(&run)).unwrap(),
+    );
+    for (name, t) in &a.tensors {
+        assert!(t == &b.tensors[name], "{name} differs from the run made straight");
+    }
+}
+
+/// systemd stops a unit by killing its main process, then signalling the rest of the cgroup.
+/// The cell learns of its grid's death first (the kernel's death signal), then gets SIGTERM a
+/// moment later: one request, so it finishes its iteration and checkpoints it.
+#[test]
+fn a_cell_whose_grid_was_killed_stops_cleanly_when_sigterm_follows() {
+    let root = common::fresh_dir("safety", "kill-then-term");
+    let cell = root.join("hopper/gail-vanilla-s0");
+    let out = root.to_str().unwrap();
+    // Vanilla GAIL: 50 000 pairs, a few seconds an iteration.
+    let mut grid = spawn_quiet(&[
+        "experiment",
+        "--tasks",
+        "hopper",
+        "--algos",
+        "gail-vanilla",
+        "--seeds",
+        "1",
+        "--budget",
+        "100000000",
+        "--episodes",
+        "1",
+        "--out",
+        out,
+    ]);
+    wait_for("the cell's run to start", Duration::from_secs(120), || cell.join("metrics.csv").exists());
+    std::thread::sleep(Duration::from_millis(500));
+    let cells = children_of(grid.id());
+    assert_eq!(cells.len(), 1, "{cells:?}");
+    signal(grid.id(), libc::SIGKILL);
+    grid.wait().unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    signal(cells[0], libc::SIGTERM);
+    wait_for("the cell to end", Duration::from_secs(60), || !alive(cells[0]));
+    let log = std::fs::read_to_string(cell.join("train.log")).unwrap();
+    assert!(log.contains("stopped by the death of its grid"), "{log}");
+    assert!(metric_rows(&cell) >= 1, "{log}");
+    assert_eq!(checkpoint_iteration(&zoo::run::last_path(&cell)), metric_rows(&cell));
+}
+
+/// The pid of a child of `parent` whose command line has `word`, once there is one.
+fn child_running(parent: u32, word: &str) -> Option<u32> {
+    children_of(parent).into_iter().find(|p| {
+        std::fs::read(format!("/proc/{p}/cmdline")).is_ok_and(|c| c.split(|&b| b == 0).any(|a| a == word.as_bytes()))
+    })
+}
+
+/// Slurm signals every process of a job. A stop that comes while a cell is being evaluated is
+/// a stop of the grid (exit 143), not a failed cell, and running the grid again evaluates it.
+#[test]
+fn sigterm_during_a_cells_evaluation_stops_the_grid_and_a_rerun_finishes_the_cell() {
+    let root = common::fresh_dir("safety", "stop-in-eval");
+    std::fs::create_dir_all(root.join("hopper")).unwrap();
+    // The expert's evaluation is done already; the cell's is long (100 000 episodes).
+    std::fs::write(root.join("hopper/expert.json"), r#"{"env":"Hopper-v5","episodes":1,"mean":3500.0,"std":0.0}"#)
+        .unwrap();
+    let grid_args = |episodes: &'static str| {
+        let out = root.to_str().unwrap().to_string();
+        move || {
+            let mut c = zoo_cmd(&[
+                "experiment",
+                "--tasks",
+                "hopper",
+                "--algos",
+                "gail",
+                "--seeds",
+                "1",
+                "--budget",
+                "1000",
+                "--episodes",
+                episodes,
+                "--out",
+                &out,
+            ]);
+            c.stdout(Stdio::piped()).stderr(Stdio::piped());
+            c
+        }
+    };
+    let grid = grid_args("100000")().spawn().unwrap();
+    let mut eval = None;
+    wait_for("the cell's evaluation", Duration::from_secs(120), || {
+        eval = child_running(grid.id(), "eval");
+        eval.is_some()
+    });
+    std::thread::sleep(Duration::from_millis(300));
+    signal(grid.id(), libc::SIGTERM);
+    signal(eval.unwrap(), libc::SIGTERM);
+    let out = grid.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(128 + libc::SIGTERM), "{stderr}{}", String::from_utf8_lossy(&out.stdout));
+    assert!(stderr.contains("stopped by SIGTERM") && !stderr.contains("failed"), "{stderr}");
+    let cell = root.join("hopper/gail-s0");
+    assert!(!cell.join("eval.json").exists());
+
+    let out = grid_args("2")().output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let eval: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(cell.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(eval["episodes"], 2);
+    assert_eq!(metric_rows(&cell), 1);
+}
+
+/// Where nothing would look at a stop request (behaviour cloning, rebuilding demonstrations,
+/// a grid evaluating its expert), Ctrl-C ends the command at once instead of being ignored.
+#[test]
+fn ctrl_c_outside_iterations_ends_the_command_at_once() {
+    use std::os::unix::process::ExitStatusExt;
+    let scratch = common::fresh_dir("safety", "ctrl-c");
+    std::fs::create_dir_all(&scratch).unwrap();
+    // A recipe of 500 episodes of the shipped expert: a rebuild of half a minute.
+    let recipe = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/hopper-demos-3.recipe.toml"),
+    )
+    .unwrap()
+    .replace("episodes = 3", "episodes = 500");
+    std::fs::write(scratch.join("big.recipe.toml"), recipe).unwrap();
+    let demos = scratch.join("big.safetensors");
+    let (bc, rebuild, grid) = (scratch.join("bc"), scratch.join("rebuild"), scratch.join("grid"));
+    let cases: [(&str, Vec<&str>); 3] = [
+        ("behaviour cloning", vec!["train", "--algo", "bc", "--out", bc.to_str().unwrap()]),
+        ("a recipe rebuild", train_args(&rebuild, &["--demos", demos.to_str().unwrap()])),
+        (
+            "a grid's expert evaluation",
+            vec![
+                "experiment",
+                "--tasks",
+                "hopper",
+                "--algos",
+                "gail",
+                "--seeds",
+                "1",
+                "--episodes",
+                "100000",
+                "--out",
+                grid.to_str().unwrap(),
+            ],
+        ),
+    ];
+    for (what, args) in cases {
+        let mut child = spawn_quiet(&args);
+        std::thread::sleep(Duration::from_millis(1500));
+        assert!(child.try_wait().unwrap().is_none(), "{what} ended before the signal");
+        signal(child.id(), libc::SIGINT);
+        let start = Instant::now();
+        let status = child.wait().unwrap();
+        let took = start.elapsed();
+        assert!(took < Duration::from_secs(2), "{what}: ended {took:?} after Ctrl-C");
+        assert!(
+            status.signal() == Some(libc::SIGINT) || status.code() == Some(128 + libc::SIGINT),
+            "{what}: {status:?}"
+        );
+    }
+    assert!(!demos.exists(), "the interrupted rebuild left a file under the real name");
+    assert!(!scratch.join("grid/hopper/expert.json").exists());
+}
+
+/// Every cell of a job array may find demonstrations missing at once. They all succeed, and the
+/// episodes are recorded once.
+#[test]
+fn two_processes_rebuilding_one_recipe_both_succeed_and_it_is_recorded_once() {
+    let dir = common::fresh_dir("safety", "recipe-race");
+    std::fs::create_dir_all(&dir).unwrap();
+    let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/hopper-demos-3.recipe.toml");
+    std::fs::copy(fixture, dir.join("h.recipe.toml")).unwrap();
+    let demos = dir.join("h.safetensors");
+    let runs: Vec<Child> = (0..2)
+        .map(|i| {
+            zoo_cmd(&train_args(&dir.join(format!("run{i}")), &["--iters", "1", "--demos", demos.to_str().unwrap()]))
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let mut rebuilt = 0;
+    for run in runs {
+        let out = run.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{stderr}");
+        rebuilt += usize::from(stderr.contains("rebuilding it from"));
+    }
+    assert_eq!(rebuilt, 1, "the episodes were recorded {rebuilt} times");
+    let loaded = zoo::imitation::Demonstrations::load(&demos).unwrap();
+    assert_eq!(loaded.content_sha256(), "4044e7332d5bbab55f3ce67b7cbb6f0f2464c5187875309e8972120fc4600361");
+    let mut names: Vec<String> =
+        std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    names.sort();
+    assert_eq!(names, ["h.recipe.toml", "h.safetensors", "run0", "run1"], "partial files left behind");
+}
+
+/// `zoo expert` runs in the same loop as `zoo train`: stopped and resumed, it ends where a run
+/// never stopped does, its envs' states and random streams included.
+#[test]
+fn an_expert_resumed_ends_bit_identical_to_one_never_stopped() {
+    let (straight, resumed) =
+        (common::fresh_dir("safety", "expert-straight"), common::fresh_dir("safety", "expert-resumed"));
+    let expert = |out: &Path, steps: &str, extra: &[&str]| {
+        let mut args =
+            vec!["expert", "--env", "hopper", "--seed", "4", "--steps", steps, "--out", out.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        let out = zoo_cmd(&args).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    };
+    expert(&straight, "15000", &[]);
+    expert(&resumed, "5000", &[]);
+    expert(&resumed, "15000", &["--resume"]);
+    let (a, b) = (
+        zoo::checkpoint::Checkpoint::load(&zoo::run::last_path(&straight)).unwrap(),
+        zoo::checkpoint::Checkpoint::load(&zoo::run::last_path(&resumed)).unwrap(),
+    );
+    assert_eq!(a.meta("iteration"), Some("3"));
+    assert_eq!(a.tensors.keys().collect::<Vec<_>>(), b.tensors.keys().collect::<Vec<_>>());
+    for (name, t) in &a.tensors {
+        assert!(t == &b.tensors[name], "{name} differs after the resume");
+    }
+    let rows = |d: &Path| -> Vec<String> {
+        std::fs::read_to_string(d.join("metrics.csv"))
+            .unwrap()
+            .lines()
+            .map(|l| l.split(',').enumerate().filter(|(i, _)| *i != 2).map(|(_, v)| v).collect::<Vec<_>>().join(","))
+            .collect()
+    };
+    assert_eq!(rows(&straight), rows(&resumed));
+    // A seed that is not the run's is refused on resume, as for imitation.
+    let out = zoo_cmd(&["expert", "--seed", "5", "--steps", "20000", "--resume", "--out", resumed.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--seed 5 contradicts the run"));
 }

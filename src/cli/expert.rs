@@ -12,8 +12,9 @@ use zoo::envs;
 pub struct ExpertArgs {
     #[arg(long, default_value = "hopper")]
     env: String,
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    /// The run's seed (default: 0; with --resume, the run's).
+    #[arg(long)]
+    seed: Option<u64>,
     /// Output folder (default: checkpoints/runs/<env>-expert-s<seed>).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -34,9 +35,9 @@ pub struct ExpertArgs {
 pub fn run(args: ExpertArgs) -> Result<ExitCode> {
     let task = envs::task_by_name(&args.env)?;
     let preset = zoo::preset::preset(task.spec().id);
-    let out = args
-        .out
-        .unwrap_or_else(|| PathBuf::from(format!("checkpoints/runs/{}-expert-s{}", task.spec().name, args.seed)));
+    let seed = args.seed.unwrap_or(0);
+    let out =
+        args.out.unwrap_or_else(|| PathBuf::from(format!("checkpoints/runs/{}-expert-s{seed}", task.spec().name)));
     let opts = zoo::rl::expert::ExpertOptions {
         seed: args.seed,
         out,

@@ -52,7 +52,8 @@ pub struct DiscConfig {
 }
 
 impl Default for DiscConfig {
-    /// The BGAIL authors' settings (DESIGN.md §4).
+    /// The BGAIL authors' settings (their code; the presets, `models/<task>.toml`, hold the same),
+    /// with the presets' normaliser floor.
     fn default() -> Self {
         Self {
             particles: 5,
@@ -63,7 +64,7 @@ impl Default for DiscConfig {
             likelihood: Likelihood::Surrogate,
             prior_std: None,
             class_means: false,
-            norm_floor: StdFloor::Baselines,
+            norm_floor: StdFloor::default(),
         }
     }
 }
@@ -74,10 +75,14 @@ pub struct Pairs<'a> {
     pub obs: &'a [f64],
     pub actions: &'a [f64],
     pub segments: &'a [Vec<usize>],
-    /// Where the segments are pieces of episodes (the agent's, cut at the batch's edges), eq. 19
-    /// weighs each piece n by `length / |n|`: it stands for a whole episode of this length at
-    /// its per-step mean. A plain sum would let the shortest piece, whose sum is the least
-    /// negative, decide the log-sum-exp. `None` sums complete trajectories as they are.
+    /// Where the segments are the agent's (episodes carry across batches, so most are pieces cut
+    /// at the batch's edges), eq. 19 weighs each segment n by `length / |n|`: it stands for a
+    /// whole episode of this length at its per-step mean. A plain sum would let the shortest
+    /// segment, whose sum is the least negative, decide the log-sum-exp. Episodes that end inside
+    /// the batch are weighed too: they share one log-sum-exp with the pieces, and a 20-step fall
+    /// summed as it is would decide it against pieces that stand for 1000-step episodes (tested
+    /// in `eq19_weighs_pieces_of_episodes_so_their_length_does_not_decide`). `None` sums complete
+    /// trajectories as they are (the expert's).
     pub piece_length: Option<f64>,
 }
 

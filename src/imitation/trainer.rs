@@ -11,7 +11,8 @@
 //! and every env's state), so a resumed run ends bit-identical to an uninterrupted one.
 //!
 //! The SVGD steps of iteration i need only rollout i and the particles that scored it; rollout
-//! i + 1 needs only the policy after update i (DESIGN.md §4). So the SVGD steps run on their own
+//! i + 1 needs only the policy after update i (Algorithm 1 orders them, but neither needs the
+//! other: docs/algorithms.md). So the SVGD steps run on their own
 //! thread beside the policy step *and* the next iteration's rollout, which the main thread
 //! collects ahead as soon as the policy is updated. Each part draws from its own random stream,
 //! so the overlap changes no result (tested bit for bit).

@@ -39,7 +39,8 @@ pub struct RunningNorm {
     pub floor: StdFloor,
 }
 
-/// Standardised inputs are clipped to ±CLIP (DESIGN.md §4).
+/// Standardised inputs are clipped to ±CLIP, as the BGAIL authors' normalisers (baselines'
+/// `RunningMeanStd`) clip them.
 pub const CLIP: f64 = 5.0;
 
 impl RunningNorm {

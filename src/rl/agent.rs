@@ -30,9 +30,10 @@ pub struct AgentConfig {
 }
 
 impl Default for AgentConfig {
-    /// The BGAIL authors' settings (DESIGN.md §4), their normaliser floor included (the presets
-    /// keep the epsilon floor their runs were made with; the floor measured no better on Hopper
-    /// and Ant, see results/README.md).
+    /// The BGAIL authors' settings (their code; the presets, `models/<task>.toml`, hold the same),
+    /// with the presets' normaliser floor: the epsilon floor their runs were made with, which a
+    /// config without the field also means (the authors' floor measured no better on Hopper and
+    /// Ant, see results/README.md).
     fn default() -> Self {
         Self {
             policy_hidden: vec![100, 100],
@@ -45,7 +46,7 @@ impl Default for AgentConfig {
             value_epochs: 5,
             // The authors' code; the presets agree.
             value_minibatch: 64,
-            norm_floor: StdFloor::Baselines,
+            norm_floor: StdFloor::default(),
         }
     }
 }

@@ -29,7 +29,8 @@ pub struct ExpertConfig {
 }
 
 pub struct ExpertOptions {
-    pub seed: u64,
+    /// The run's seed; on resume, refused if it is not the run's (0 where not given).
+    pub seed: Option<u64>,
     pub out: PathBuf,
     pub resume: bool,
     /// Delete a run already in `out` and start again.
@@ -183,10 +184,19 @@ pub fn train_expert(task: &'static dyn Task, config: &ExpertConfig, opts: &Exper
     let total = opts.total_steps.unwrap_or(config.total_steps);
     let built = if dir.resuming {
         Checkpoint::load(&last).map_err(anyhow::Error::from).and_then(|ckpt| {
-            ExpertRun::resume(task, config.clone(), &ckpt, &last.display().to_string(), total, opts.workers)
+            let run = ExpertRun::resume(task, config.clone(), &ckpt, &last.display().to_string(), total, opts.workers)?;
+            if let Some(seed) = opts.seed.filter(|s| *s != run.seed) {
+                anyhow::bail!(
+                    "--seed {seed} contradicts the run in {}, which is seed {}; a resumed run keeps its own settings: \
+                     drop --seed, or start a new run (another --out, or --overwrite to delete this one)",
+                    dir.path.display(),
+                    run.seed
+                );
+            }
+            Ok(run)
         })
     } else {
-        ExpertRun::new(task, config.clone(), opts.seed, total, opts.workers)
+        ExpertRun::new(task, config.clone(), opts.seed.unwrap_or(0), total, opts.workers)
     };
     let mut run = match built {
         Ok(run) => run,
