@@ -11,13 +11,14 @@ main: mujoco
 	cargo run --release -- train --env hopper --algo bgail --iters 300 --out checkpoints/runs/main
 	cargo run --release -- eval --checkpoint checkpoints/runs/main/last.safetensors --episodes 50
 
-# A Python with numpy, safetensors, Gymnasium's MuJoCo tasks and Minari, for the tests of the numpy
-# recipe (docs/http.md) and of the Python clients (clients/python) against zoo serve. The stamp
-# names the package set, so a venv made for an older set is completed.
-INTEROP := .venv-interop/.zoo-packages-3
+# A Python with numpy, safetensors, Gymnasium's MuJoCo tasks, Minari and schemathesis, for the tests
+# of the numpy recipe (docs/http.md), of the Python clients (clients/python) against zoo serve, and
+# the schema-driven fuzzing of zoo serve. The stamp names the package set, so a venv made for an
+# older set is completed.
+INTEROP := .venv-interop/.zoo-packages-4
 $(INTEROP):
 	python3 -m venv .venv-interop
-	.venv-interop/bin/pip install --quiet numpy safetensors "gymnasium[mujoco]==1.4.0" mujoco==3.17.0 "minari[create,hdf5]==0.5.4"
+	.venv-interop/bin/pip install --quiet numpy safetensors "gymnasium[mujoco]==1.4.0" mujoco==3.17.0 "minari[create,hdf5]==0.5.4" schemathesis==4.32.5
 	touch $@
 
 # The whole test suite, built with optimisation.

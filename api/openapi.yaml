@@ -7,6 +7,13 @@ info:
     DIR (DIR/<name>.safetensors and DIR/<name>/last.safetensors), by name. Observations are raw
     env observations; the server applies each checkpoint's normaliser. Every error is a 4xx with
     a JSON body {"error": "..."}.
+
+    What this contract cannot say of a request by its schema alone, because it depends on the
+    model named: each observation row has the model's `obs_dim` values and each action row its
+    `act_dim`, every action value lies within the model's `action_low`..`action_high`, and `/cost`
+    takes as many action rows as observation rows. `GET /models` gives each model's widths and
+    bounds; a request that breaks them is answered 400. A model without discriminator particles
+    (an expert) is answered 400 on `/cost`.
 paths:
   /act:
     post:
@@ -25,11 +32,11 @@ paths:
               schema:
                 $ref: "#/components/schemas/ActResponse"
         "400":
-          $ref: "#/components/responses/Error"
+          $ref: "#/components/responses/BadRequest"
         "404":
-          $ref: "#/components/responses/Error"
+          $ref: "#/components/responses/UnknownModel"
         "413":
-          $ref: "#/components/responses/Error"
+          $ref: "#/components/responses/TooLarge"
   /cost:
     post:
       summary: The predictive cost (1/K) Σ_k log D_k(s, a) of a GAIL/BGAIL model's particles.
@@ -47,11 +54,11 @@ paths:
               schema:
                 $ref: "#/components/schemas/CostResponse"
         "400":
-          $ref: "#/components/responses/Error"
+          $ref: "#/components/responses/BadRequest"
         "404":
-          $ref: "#/components/responses/Error"
+          $ref: "#/components/responses/UnknownModel"
         "413":
-          $ref: "#/components/responses/Error"
+          $ref: "#/components/responses/TooLarge"
   /models:
     get:
       summary: The served models.
@@ -74,18 +81,37 @@ paths:
                 $ref: "#/components/schemas/Health"
 components:
   responses:
-    Error:
-      description: What was wrong with the request.
+    BadRequest:
+      description: >
+        The request is malformed or does not fit the model: the body is not JSON or not this
+        schema, a row is empty, ragged or of the wrong width for the model, a value is not a
+        finite number within ±1e6 (actions: within the model's bounds), a batch has more than 4096
+        rows, /cost's observations and actions differ in row count, or the model has no particles.
+      content:
+        application/json:
+          schema:
+            $ref: "#/components/schemas/Error"
+    UnknownModel:
+      description: No served model has this name (GET /models lists them).
+      content:
+        application/json:
+          schema:
+            $ref: "#/components/schemas/Error"
+    TooLarge:
+      description: The body is larger than the server's limit (zoo serve --body-limit; 4 MiB by default).
       content:
         application/json:
           schema:
             $ref: "#/components/schemas/Error"
   schemas:
     Row:
+      description: One observation or action; its width is the model's obs_dim or act_dim.
       type: array
       minItems: 1
       items:
         type: number
+        minimum: -1000000
+        maximum: 1000000
     Rows:
       description: One row, or a non-empty batch of rows of equal length (at most 4096).
       oneOf:
@@ -95,14 +121,18 @@ components:
           maxItems: 4096
           items:
             $ref: "#/components/schemas/Row"
+    ModelName:
+      type: string
+      minLength: 1
+      maxLength: 128
+      pattern: "^[A-Za-z0-9_-][A-Za-z0-9._-]*$"
     ActRequest:
       type: object
       required: [model, obs]
       additionalProperties: false
       properties:
         model:
-          type: string
-          pattern: "^[A-Za-z0-9_-][A-Za-z0-9._-]*$"
+          $ref: "#/components/schemas/ModelName"
         obs:
           $ref: "#/components/schemas/Rows"
         deterministic:
@@ -122,8 +152,7 @@ components:
       additionalProperties: false
       properties:
         model:
-          type: string
-          pattern: "^[A-Za-z0-9_-][A-Za-z0-9._-]*$"
+          $ref: "#/components/schemas/ModelName"
         obs:
           $ref: "#/components/schemas/Rows"
         actions:
@@ -150,7 +179,7 @@ components:
             type: number
     ModelInfo:
       type: object
-      required: [name, env, algorithm, particles, iteration, env_steps, eval_return]
+      required: [name, env, algorithm, particles, iteration, env_steps, eval_return, obs_dim, act_dim, action_low, action_high]
       properties:
         name:
           type: string
@@ -167,6 +196,22 @@ components:
         eval_return:
           type: number
           nullable: true
+        obs_dim:
+          description: The width of an observation row.
+          type: integer
+        act_dim:
+          description: The width of an action row.
+          type: integer
+        action_low:
+          description: Per action dimension, the least value /cost accepts.
+          type: array
+          items:
+            type: number
+        action_high:
+          description: Per action dimension, the greatest value /cost accepts.
+          type: array
+          items:
+            type: number
     ModelList:
       type: object
       required: [models]

@@ -39,6 +39,12 @@ pub struct ModelInfo {
     pub env_steps: u64,
     /// The deterministic return of the latest evaluation recorded with the checkpoint, if any.
     pub eval_return: Option<f64>,
+    /// The widths of the model's observation and action rows, and the action bounds that
+    /// `/cost` checks actions against: what a client needs to form a valid request.
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    pub action_low: Vec<f64>,
+    pub action_high: Vec<f64>,
 }
 
 /// A valid model name: letters, digits, `.`, `_` and `-`, not starting with a dot.
@@ -97,6 +103,10 @@ fn load(name: &str, path: &Path) -> anyhow::Result<Option<ServedModel>> {
         iteration: num("iteration").unwrap_or(0.0) as u64,
         env_steps: num("env_steps").unwrap_or(0.0) as u64,
         eval_return: num("eval_return"),
+        obs_dim: spec.obs_dim,
+        act_dim: spec.act_dim,
+        action_low: env_model.action_low().to_vec(),
+        action_high: env_model.action_high().to_vec(),
     };
     Ok(Some(ServedModel {
         info,
