@@ -84,7 +84,7 @@ done
 sinfo
 
 # The grid: Hopper, tuned GAIL, 2 seeds, 80 iterations of 1000 pairs, 10-episode evaluations.
-grid=(--tasks hopper --algos gail --seeds 2 --budget 80000 --episodes 10)
+grid=(--env hopper --algo gail --seeds 2 --steps 80000 --episodes 10)
 cells=$("$zoo" experiment "${grid[@]}" --out "$work/straight" --list | wc -l)
 
 cat >"$work/array.sh" <<EOF

@@ -13,23 +13,23 @@ use zoo::imitation::trainer::Algo;
 #[derive(Args)]
 pub struct ExperimentArgs {
     /// Tasks, comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "hopper,walker2d,halfcheetah")]
-    tasks: Vec<String>,
+    #[arg(long, value_delimiter = ',', default_value = "hopper,walker2d,halfcheetah", alias = "tasks")]
+    env: Vec<String>,
     /// Algorithms, comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "gail-vanilla,gail,bgail")]
-    algos: Vec<Algo>,
+    #[arg(long, value_delimiter = ',', default_value = "gail-vanilla,gail,bgail", alias = "algos")]
+    algo: Vec<Algo>,
     /// Seeds 0..N.
     #[arg(long, default_value_t = 3)]
     seeds: u64,
     /// Env steps per run.
-    #[arg(long, default_value_t = 1_500_000)]
-    budget: usize,
+    #[arg(long, default_value_t = 1_500_000, alias = "budget")]
+    steps: usize,
     /// Trajectories of each run's final evaluation.
     #[arg(long, default_value_t = 50)]
     episodes: usize,
     /// Results folder: one subfolder per run, <task>/<algo>-s<seed>.
-    #[arg(long, default_value = "results")]
-    out: PathBuf,
+    #[arg(long, default_value = "results", alias = "out")]
+    results: PathBuf,
     /// The experts each task's return is compared with (<task>.safetensors; default: the
     /// shipped ones).
     #[arg(long)]
@@ -48,13 +48,13 @@ pub struct ExperimentArgs {
 
 pub fn run(args: ExperimentArgs) -> Result<ExitCode> {
     use zoo::experiment::{Grid, Runner, cell_state};
-    let tasks = args.tasks.iter().map(|t| envs::task_by_name(t)).collect::<Result<Vec<_>, _>>()?;
-    let grid = Grid::new(tasks, args.algos, (0..args.seeds).collect())?;
+    let tasks = args.env.iter().map(|t| envs::task_by_name(t)).collect::<Result<Vec<_>, _>>()?;
+    let grid = Grid::new(tasks, args.algo, (0..args.seeds).collect())?;
     let mut cells = grid.cells();
     if args.list {
         for (i, cell) in cells.iter().enumerate() {
-            let iterations = cell.iterations(args.budget);
-            let state = cell_state(&cell.dir(&args.out), iterations);
+            let iterations = cell.iterations(args.steps);
+            let state = cell_state(&cell.dir(&args.results), iterations);
             println!("{i:>4}  {:<28} {iterations:>6} iters  {state}", cell.label());
         }
         return Ok(ExitCode::SUCCESS);
@@ -71,8 +71,8 @@ pub fn run(args: ExperimentArgs) -> Result<ExitCode> {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let runner = Runner {
         zoo: std::env::current_exe().context("locating the zoo binary")?,
-        root: args.out.clone(),
-        budget: args.budget,
+        root: args.results.clone(),
+        budget: args.steps,
         episodes: args.episodes,
         experts: args.experts.unwrap_or_else(|| shipped("checkpoints/experts")),
         verbose: true,
@@ -81,8 +81,8 @@ pub fn run(args: ExperimentArgs) -> Result<ExitCode> {
     println!(
         "{} runs in {}; `zoo report --results {}` summarises them",
         cells.len(),
-        args.out.display(),
-        args.out.display()
+        args.results.display(),
+        args.results.display()
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -40,9 +40,9 @@ pub struct TrainArgs {
     /// --resume, the ones the run records).
     #[arg(long)]
     demos: Option<PathBuf>,
-    /// Use only the first N demonstration trajectories (with --resume: as the run records).
-    #[arg(long)]
-    trajectories: Option<usize>,
+    /// Use only the first N demonstration episodes (with --resume: as the run records).
+    #[arg(long, alias = "trajectories")]
+    episodes: Option<usize>,
     /// Discriminator likelihood: the surrogate sum (eq. 17) or eq. 19's log-sum-exp.
     #[arg(long, value_enum)]
     likelihood: Option<Likelihood>,
@@ -141,10 +141,10 @@ impl Recorded {
         if args.true_reward && !c.true_reward {
             contradictions.push(("--true-reward", "set".into(), "trained on the discriminator's cost".into()));
         }
-        if let (Some(n), Some(recorded)) = (args.trajectories, self.trajectories)
+        if let (Some(n), Some(recorded)) = (args.episodes, self.trajectories)
             && n != recorded
         {
-            contradictions.push(("--trajectories", n.to_string(), recorded.to_string()));
+            contradictions.push(("--episodes", n.to_string(), recorded.to_string()));
         }
         if let Some((flag, given, run)) = contradictions.first() {
             let more = match contradictions.len() {
@@ -189,7 +189,7 @@ fn prepare(
         .clone()
         .or_else(|| recorded.as_ref().and_then(|r| r.demos.clone()))
         .unwrap_or_else(|| shipped_demos(spec.name));
-    let trajectories = args.trajectories.or(recorded.as_ref().and_then(|r| r.trajectories));
+    let trajectories = args.episodes.or(recorded.as_ref().and_then(|r| r.trajectories));
     let mut demos = zoo::imitation::recipe::load_or_rebuild(&demos_path, spec.id)
         .context("loading demonstrations (record some with `zoo demos`, or pass --demos)")?;
     if let Some(n) = trajectories {
