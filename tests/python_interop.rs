@@ -305,29 +305,12 @@ fn shipped_demonstrations_round_trip_through_minari() {
 #[test]
 #[cfg_attr(not(zoo_python), ignore = "needs ZOO_PYTHON, a Python with schemathesis (make test sets it)")]
 fn schemathesis_finds_nothing_against_zoo_serve_and_its_contract() {
-    use std::io::Read;
     let python = python();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let dir = common::fresh_dir("interop", "fuzz");
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::copy(root.join("checkpoints/hopper-bgail.safetensors"), dir.join("hopper-bgail.safetensors")).unwrap();
-    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-    let addr = format!("127.0.0.1:{port}");
-    let mut server = Command::new(env!("CARGO_BIN_EXE_zoo"))
-        .args(["serve", "--checkpoints", dir.to_str().unwrap(), "--addr", &addr])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut stdout = server.stdout.take().unwrap();
-    let mut seen = String::new();
-    let mut buf = [0u8; 256];
-    while !seen.contains("listening on") {
-        let n = stdout.read(&mut buf).unwrap();
-        assert!(n > 0, "zoo serve ended early: {seen}");
-        seen.push_str(&String::from_utf8_lossy(&buf[..n]));
-    }
-    std::thread::spawn(move || std::io::copy(&mut stdout, &mut std::io::sink()));
+    let (mut server, addr) = common::start_serve_process(&dir);
     let out = Command::new(&python)
         .arg(root.join("tests/fixtures/fuzz_serve.py"))
         .args([&format!("http://{addr}"), "200", "20261216"])

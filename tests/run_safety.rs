@@ -116,7 +116,8 @@ fn a_second_trainer_on_a_folder_in_use_is_refused_at_once_and_changes_nothing() 
         assert_eq!(snapshot(&cell), before, "a refused trainer changed the folder");
     }
     // A grid whose cell is in use reports it busy, not failed, and leaves it alone.
-    let out = zoo_cmd(&grid_args(&root)).output().unwrap();
+    let args = grid_args(&root);
+    let out = zoo_cmd(&args.iter().map(String::as_str).collect::<Vec<_>>()).output().unwrap();
     let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
     assert_eq!(out.status.code(), Some(zoo::run::EXIT_BUSY as i32), "{stdout}{stderr}");
     assert!(stdout.contains("busy") && !stdout.contains("FAILED"), "{stdout}");
@@ -236,28 +237,40 @@ fn children_of(pid: u32) -> Vec<u32> {
         .collect()
 }
 
-/// A one-cell Hopper GAIL grid into `root`, long enough to be stopped while it runs.
-fn grid_args(root: &Path) -> Vec<&str> {
-    let out = root.to_str().unwrap();
-    vec![
+/// A one-seed Hopper grid of `algo` into `root`: `steps` env steps a cell, each evaluated over
+/// `episodes` episodes.
+fn grid_of(root: &Path, algo: &str, steps: &str, episodes: &str) -> Vec<String> {
+    let root = root.to_str().unwrap();
+    [
         "experiment",
-        "--tasks",
+        "--env",
         "hopper",
-        "--algos",
-        "gail",
+        "--algo",
+        algo,
         "--seeds",
         "1",
-        "--budget",
-        "100000000",
+        "--steps",
+        steps,
         "--episodes",
-        "1",
-        "--out",
-        out,
+        episodes,
+        "--results",
+        root,
     ]
+    .map(String::from)
+    .to_vec()
+}
+
+/// A one-cell Hopper GAIL grid into `root`, long enough to be stopped while it runs.
+fn grid_args(root: &Path) -> Vec<String> {
+    grid_of(root, "gail", "100000000", "1")
+}
+
+fn spawn_args(args: &[String]) -> Child {
+    spawn_quiet(&args.iter().map(String::as_str).collect::<Vec<_>>())
 }
 
 fn long_grid(root: &Path) -> Child {
-    spawn_quiet(&grid_args(root))
+    spawn_args(&grid_args(root))
 }
 
 #[test]
@@ -285,35 +298,13 @@ fn sigterm_to_a_grid_stops_its_cells_resumably_and_a_killed_grid_leaves_no_cell_
     }
 }
 
-/// Starts `zoo serve` on a free loopback port; returns the child and its address.
-fn start_serve(dir: &Path) -> (Child, String) {
-    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-    let addr = format!("127.0.0.1:{port}");
-    let mut child = zoo_cmd(&["serve", "--checkpoints", dir.to_str().unwrap(), "--addr", &addr])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut stdout = child.stdout.take().unwrap();
-    let mut seen = String::new();
-    let mut buf = [0u8; 256];
-    while !seen.contains("listening on") {
-        let n = stdout.read(&mut buf).unwrap();
-        assert!(n > 0, "zoo serve ended early: {seen}");
-        seen.push_str(&String::from_utf8_lossy(&buf[..n]));
-    }
-    // Keep reading what it prints, as a terminal would.
-    std::thread::spawn(move || std::io::copy(&mut stdout, &mut std::io::sink()));
-    (child, addr)
-}
-
 #[test]
 fn sigterm_to_serve_under_load_answers_the_requests_in_flight_then_exits_0() {
     let dir = common::fresh_dir("safety", "serve");
     std::fs::create_dir_all(&dir).unwrap();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     std::fs::copy(root.join("checkpoints/experts/hopper.safetensors"), dir.join("hopper-expert.safetensors")).unwrap();
-    let (mut server, addr) = start_serve(&dir);
+    let (mut server, addr) = common::start_serve_process(&dir);
     let body = serde_json::json!({"model": "hopper-expert", "obs": vec![vec![0.1; 11]; 64]}).to_string();
     let request = |body: &str| {
         format!(
@@ -469,23 +460,8 @@ fn resume_refuses_flags_that_contradict_the_run_and_takes_the_rest_from_its_chec
 fn a_cell_whose_grid_was_killed_stops_cleanly_when_sigterm_follows() {
     let root = common::fresh_dir("safety", "kill-then-term");
     let cell = root.join("hopper/gail-vanilla-s0");
-    let out = root.to_str().unwrap();
     // Vanilla GAIL: 50 000 pairs, a few seconds an iteration.
-    let mut grid = spawn_quiet(&[
-        "experiment",
-        "--tasks",
-        "hopper",
-        "--algos",
-        "gail-vanilla",
-        "--seeds",
-        "1",
-        "--budget",
-        "100000000",
-        "--episodes",
-        "1",
-        "--out",
-        out,
-    ]);
+    let mut grid = spawn_args(&grid_of(&root, "gail-vanilla", "100000000", "1"));
     wait_for("the cell's run to start", Duration::from_secs(120), || cell.join("metrics.csv").exists());
     std::thread::sleep(Duration::from_millis(500));
     let cells = children_of(grid.id());
@@ -517,29 +493,13 @@ fn sigterm_during_a_cells_evaluation_stops_the_grid_and_a_rerun_finishes_the_cel
     // The expert's evaluation is done already; the cell's is long (100 000 episodes).
     std::fs::write(root.join("hopper/expert.json"), r#"{"env":"Hopper-v5","episodes":1,"mean":3500.0,"std":0.0}"#)
         .unwrap();
-    let grid_args = |episodes: &'static str| {
-        let out = root.to_str().unwrap().to_string();
-        move || {
-            let mut c = zoo_cmd(&[
-                "experiment",
-                "--tasks",
-                "hopper",
-                "--algos",
-                "gail",
-                "--seeds",
-                "1",
-                "--budget",
-                "1000",
-                "--episodes",
-                episodes,
-                "--out",
-                &out,
-            ]);
-            c.stdout(Stdio::piped()).stderr(Stdio::piped());
-            c
-        }
+    let grid_args = |episodes: &str| {
+        let args = grid_of(&root, "gail", "1000", episodes);
+        let mut c = zoo_cmd(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        c.stdout(Stdio::piped()).stderr(Stdio::piped());
+        c
     };
-    let grid = grid_args("100000")().spawn().unwrap();
+    let grid = grid_args("100000").spawn().unwrap();
     let mut eval = None;
     wait_for("the cell's evaluation", Duration::from_secs(120), || {
         eval = child_running(grid.id(), "eval");
@@ -555,7 +515,7 @@ fn sigterm_during_a_cells_evaluation_stops_the_grid_and_a_rerun_finishes_the_cel
     let cell = root.join("hopper/gail-s0");
     assert!(!cell.join("eval.json").exists());
 
-    let out = grid_args("2")().output().unwrap();
+    let out = grid_args("2").output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let eval: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(cell.join("eval.json")).unwrap()).unwrap();
@@ -578,26 +538,12 @@ fn ctrl_c_outside_iterations_ends_the_command_at_once() {
     .replace("episodes = 3", "episodes = 500");
     std::fs::write(scratch.join("big.recipe.toml"), recipe).unwrap();
     let demos = scratch.join("big.safetensors");
-    let (bc, rebuild, grid) = (scratch.join("bc"), scratch.join("rebuild"), scratch.join("grid"));
+    let (bc, rebuild) = (scratch.join("bc"), scratch.join("rebuild"));
+    let grid_args = grid_of(&scratch.join("grid"), "gail", "1000", "100000");
     let cases: [(&str, Vec<&str>); 3] = [
         ("behaviour cloning", vec!["train", "--algo", "bc", "--out", bc.to_str().unwrap()]),
         ("a recipe rebuild", train_args(&rebuild, &["--demos", demos.to_str().unwrap()])),
-        (
-            "a grid's expert evaluation",
-            vec![
-                "experiment",
-                "--tasks",
-                "hopper",
-                "--algos",
-                "gail",
-                "--seeds",
-                "1",
-                "--episodes",
-                "100000",
-                "--out",
-                grid.to_str().unwrap(),
-            ],
-        ),
+        ("a grid's expert evaluation", grid_args.iter().map(String::as_str).collect()),
     ];
     for (what, args) in cases {
         let mut child = spawn_quiet(&args);

@@ -42,3 +42,31 @@ pub fn start_server(dir: &Path, body_limit: usize) -> String {
     });
     format!("http://{addr}")
 }
+
+/// Starts the `zoo serve` binary on a free loopback port, once it says it is listening; returns
+/// the child and its address.
+pub fn start_serve_process(dir: &Path) -> (std::process::Child, String) {
+    use std::io::Read;
+    use std::process::Stdio;
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let addr = format!("127.0.0.1:{port}");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_zoo"))
+        .args(["serve", "--checkpoints", dir.to_str().unwrap(), "--addr", &addr])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut stdout = child.stdout.take().unwrap();
+    let mut seen = String::new();
+    let mut buf = [0u8; 256];
+    while !seen.contains("listening on") {
+        let n = stdout.read(&mut buf).unwrap();
+        assert!(n > 0, "zoo serve ended early: {seen}");
+        seen.push_str(&String::from_utf8_lossy(&buf[..n]));
+    }
+    // Keep reading what it prints, as a terminal would.
+    std::thread::spawn(move || std::io::copy(&mut stdout, &mut std::io::sink()));
+    (child, addr)
+}
