@@ -121,6 +121,77 @@ pub fn bench_env(
     })
 }
 
+/// CPU seconds this thread has run (its own clock: neither the other core's load nor a
+/// hypervisor's stolen time counts, as they would on a wall clock).
+pub fn thread_cpu_seconds() -> f64 {
+    // SAFETY: clock_gettime writes only the struct it is given.
+    let mut t: libc::timespec = unsafe { std::mem::zeroed() };
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+}
+
+/// The physics a rollout did: the MuJoCo state each of its steps started from, with the action
+/// the env applied there, in the rollout's time-major order.
+pub struct RolloutPhysics {
+    task: &'static dyn Task,
+    states: Vec<Vec<f64>>,
+    actions: Vec<f64>,
+}
+
+impl RolloutPhysics {
+    /// Replays `rollout` from the sampler's state before it, env by env, with the vectorised
+    /// env's resets, and records the state before every step. Fails unless the replay gives
+    /// every observation of the rollout exactly, so the states are the ones it stepped from.
+    pub fn replay(
+        task: &'static dyn Task,
+        before: &crate::rl::SamplerState,
+        rollout: &crate::rl::Rollout,
+    ) -> anyhow::Result<Self> {
+        let (n, obs_dim, act_dim) = (rollout.n_envs, rollout.obs_dim, rollout.act_dim);
+        anyhow::ensure!(before.envs.len() == n, "the sampler state has {} envs, the rollout {n}", before.envs.len());
+        let steps = rollout.len() / n;
+        let mut states = vec![Vec::new(); rollout.len()];
+        for (i, (snapshot, _, _)) in before.envs.iter().enumerate() {
+            let mut env = MujocoEnv::new(task)?;
+            env.restore(snapshot)?;
+            for t in 0..steps {
+                let k = t * n + i;
+                anyhow::ensure!(
+                    env.obs() == &rollout.obs[k * obs_dim..(k + 1) * obs_dim],
+                    "replaying env {i} diverged from the rollout at step {t}"
+                );
+                states[k] = env.snapshot().mujoco_state;
+                if env.step(&rollout.applied_actions[k * act_dim..(k + 1) * act_dim])?.done() {
+                    env.reset(None);
+                }
+            }
+        }
+        Ok(Self { task, states, actions: rollout.applied_actions.clone() })
+    }
+
+    /// CPU seconds of the bare physics of these steps on this thread: from each recorded state,
+    /// its action as ctrl and `mj_step` × frame skip, with nothing else.
+    pub fn bare_seconds(&self) -> Result<f64, EnvError> {
+        let env = MujocoEnv::new(self.task)?;
+        let spec = env.spec();
+        let mut data = MjData::new(env.model().clone());
+        let start = thread_cpu_seconds();
+        for (state, action) in self.states.iter().zip(self.actions.chunks(spec.act_dim)) {
+            data.set_state(state, crate::envs::mujoco_env::STATE_SPEC)
+                .map_err(|e| EnvError::Model { env: spec.id, message: e.to_string() })?;
+            data.ctrl_mut().copy_from_slice(action);
+            for _ in 0..spec.frame_skip {
+                data.step();
+            }
+        }
+        Ok(thread_cpu_seconds() - start)
+    }
+
+    pub fn steps(&self) -> usize {
+        self.states.len()
+    }
+}
+
 /// Seconds a bare `mj_step` × frame-skip loop takes over a rollout's steps, on one thread, with
 /// the actions the env applied.
 pub fn bare_physics_seconds(task: &'static dyn Task, rollout: &crate::rl::Rollout) -> Result<f64, EnvError> {

@@ -8,7 +8,11 @@
 use anyhow::Result;
 use serde::Serialize;
 
+use super::env::RolloutPhysics;
 use super::median;
+
+/// Measurements of the physics reference after each timed iteration.
+const PHYSICS_REPEATS: usize = 3;
 
 use crate::envs::Task;
 use crate::imitation::Demonstrations;
@@ -35,13 +39,19 @@ pub struct IterationBench {
     pub discriminator_s: f64,
     /// CPU-seconds (all threads) per 1000 env steps, with the overlap.
     pub cpu_s_per_1000_steps: f64,
-    /// A bare `mj_step` loop over the same steps, on one core.
+    /// The bare physics of an iteration's steps (`mj_step` × frame skip from each state its
+    /// rollout stepped from, on one core's CPU clock): the median over the timed iterations.
     pub physics_s: f64,
+    /// How far the reference's samples in this run fell below and above `physics_s`, as
+    /// fractions of it (`[-0.02, 0.03]`: from 2% under to 3% over).
+    pub physics_spread: [f64; 2],
+    /// Samples of the reference per iteration.
+    pub physics_repeats: usize,
     /// The iteration against single-core physics.
     pub ratio_to_physics: f64,
     /// The iteration against the physics spread over the env workers (physics_s / workers).
     pub ratio_to_parallel_physics: f64,
-    /// Its CPU time against single-core physics.
+    /// Its CPU time (all threads) against the single-core physics of the same iterations.
     pub cpu_ratio_to_physics: f64,
 }
 
@@ -78,16 +88,26 @@ pub fn bench_iteration(
     for _ in 0..3 {
         trainer.iterate()?;
     }
-    let (mut totals, mut phases, mut physics, mut steps) = (Vec::new(), Vec::new(), Vec::new(), 0);
-    let cpu_start = cpu_seconds();
+    let (mut totals, mut phases, mut steps) = (Vec::new(), Vec::new(), 0);
+    // The reference: the bare physics of each timed iteration's own steps, from the states its
+    // rollout stepped from, measured on this thread's CPU clock right after the iteration (so
+    // both see the machine as it was), PHYSICS_REPEATS times.
+    let (mut physics, mut physics_samples) = (Vec::new(), Vec::new());
+    let mut cpu_s = 0.0;
     for _ in 0..repeats {
-        let clock = std::time::Instant::now();
+        let before = trainer.next_rollout_start();
+        let (clock, cpu_start) = (std::time::Instant::now(), cpu_seconds());
         let stats = trainer.iterate()?;
+        cpu_s += cpu_seconds() - cpu_start;
         totals.push(clock.elapsed().as_secs_f64());
         phases.push(stats.times);
-        steps += trainer.last_rollout().expect("an iteration keeps its rollout").len();
+        let rollout = trainer.last_rollout().expect("an iteration keeps its rollout");
+        steps += rollout.len();
+        let replayed = RolloutPhysics::replay(task, &before, rollout)?;
+        let samples = (0..PHYSICS_REPEATS).map(|_| replayed.bare_seconds()).collect::<Result<Vec<_>, _>>()?;
+        physics.push(median(samples.clone()));
+        physics_samples.extend(samples);
     }
-    let cpu_s = cpu_seconds() - cpu_start;
     // Serially: the first iteration uses the rollout collected ahead; the rest collect their own.
     trainer.lookahead = Lookahead::Never;
     trainer.iterate()?;
@@ -96,14 +116,14 @@ pub fn bench_iteration(
         let clock = std::time::Instant::now();
         trainer.iterate()?;
         serial.push(clock.elapsed().as_secs_f64());
-        let rollout = trainer.last_rollout().expect("an iteration keeps its rollout");
-        physics.push(super::env::bare_physics_seconds(task, rollout)?);
     }
     let pick = |f: fn(&PhaseTimes) -> f64| median(phases.iter().map(f).collect());
     let iteration_s = median(totals);
-    let physics_s = median(physics);
+    let physics_total: f64 = physics.iter().sum();
+    let physics_s = median(physics.clone());
+    let spread = |f: fn(f64, f64) -> f64, start| physics_samples.iter().copied().fold(start, f) / physics_s - 1.0;
+    let (physics_low, physics_high) = (spread(f64::min, f64::INFINITY), spread(f64::max, 0.0));
     let batch = trainer.last_rollout().expect("an iteration keeps its rollout").len();
-    let cpu_per_iteration = cpu_s / repeats as f64;
     Ok(IterationBench {
         bench: "iteration",
         env: spec.id,
@@ -122,6 +142,8 @@ pub fn bench_iteration(
         physics_s,
         ratio_to_physics: iteration_s / physics_s,
         ratio_to_parallel_physics: iteration_s / (physics_s / workers.max(1) as f64),
-        cpu_ratio_to_physics: cpu_per_iteration / physics_s,
+        cpu_ratio_to_physics: cpu_s / physics_total,
+        physics_spread: [physics_low, physics_high],
+        physics_repeats: PHYSICS_REPEATS,
     })
 }

@@ -8,7 +8,6 @@ use clap::{Args, Subcommand};
 
 use super::{print_json, shipped_demos};
 use zoo::envs;
-use zoo::imitation::Demonstrations;
 use zoo::imitation::trainer::Algo;
 
 #[derive(Subcommand)]
@@ -208,7 +207,9 @@ fn gemm(args: BenchGemmArgs) -> Result<ExitCode> {
 
 fn iteration(args: BenchIterationArgs) -> Result<ExitCode> {
     let task = envs::task_by_name(&args.env)?;
-    let demos = Demonstrations::load(&args.demos.unwrap_or_else(|| shipped_demos(task.spec().name)))?;
+    // Demonstrations shipped as a recipe (Humanoid's) are rebuilt first, as `zoo train` does.
+    let path = args.demos.unwrap_or_else(|| shipped_demos(task.spec().name));
+    let demos = zoo::imitation::recipe::load_or_rebuild(&path, task.spec().id)?;
     let repeats = args.repeats.max(1);
     let b = zoo::bench::iteration::bench_iteration(task, &demos, args.algo, args.batch, args.workers, repeats)?;
     println!(
@@ -230,6 +231,13 @@ fn iteration(args: BenchIterationArgs) -> Result<ExitCode> {
     println!(
         "  CPU time          {:>8.3} s per 1000 env steps ({:.2}x single-core physics)",
         b.cpu_s_per_1000_steps, b.cpu_ratio_to_physics
+    );
+    println!(
+        "  physics reference {:>8.1} ms  (the iterations' own steps replayed bare; {} samples each, from {:+.1}% to {:+.1}%)",
+        1e3 * b.physics_s,
+        b.physics_repeats,
+        100.0 * b.physics_spread[0],
+        100.0 * b.physics_spread[1]
     );
     println!("  rollout           {:>8.1} ms  (where not collected ahead)", 1e3 * b.rollout_s);
     println!("  predictive cost   {:>8.1} ms", 1e3 * b.cost_s);

@@ -115,7 +115,7 @@ pub struct EnvSnapshot {
     pub rng_word_pos: u128,
 }
 
-const STATE_SPEC: u32 = mujoco_rs::mujoco_c::mjtState::mjSTATE_INTEGRATION as u32;
+pub(crate) const STATE_SPEC: u32 = mujoco_rs::mujoco_c::mjtState::mjSTATE_INTEGRATION as u32;
 
 impl MujocoEnv {
     pub fn new(task: &'static dyn Task) -> Result<Self, EnvError> {

@@ -407,6 +407,15 @@ impl Trainer {
         Ok(r.mean)
     }
 
+    /// Where the sampler stands before the rollout the next iteration uses (a rollout collected
+    /// ahead, if one is pending, started there).
+    pub fn next_rollout_start(&self) -> SamplerState {
+        match &self.ahead {
+            Some((_, before)) => before.clone(),
+            None => self.sampler.state(),
+        }
+    }
+
     /// The rollout of the latest iteration.
     pub fn last_rollout(&self) -> Option<&Rollout> {
         self.last_rollout.as_ref()
