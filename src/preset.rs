@@ -1,12 +1,14 @@
 //! Per-task presets (`models/<task>.toml`): network sizes and each algorithm's hyperparameters.
 //! They are embedded in the binary, so `zoo` runs from any folder.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::imitation::discriminator::{DiscConfig, Likelihood};
+use crate::imitation::offpolicy::{OffPolicyConfig, RewardForm};
 use crate::imitation::trainer::{Algo, ImitationConfig};
 use crate::nn::StdFloor;
 use crate::rl::expert::ExpertConfig;
+use crate::rl::sac::SacConfig;
 use crate::rl::{AgentConfig, TrpoConfig};
 
 /// Training an expert by TRPO on the true reward (`zoo expert`).
@@ -111,6 +113,69 @@ pub struct ImitationPreset {
     pub norm_floor: StdFloor,
 }
 
+/// Off-policy imitation (`bgail-sac`, `gail-sac`): the SAC generator, the particles' settings
+/// for minibatch SVGD, and the run's length and cadence.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OffPolicyPreset {
+    pub particles: usize,
+    pub likelihood: Likelihood,
+    pub prior_std: Option<f64>,
+    pub disc_lr: f64,
+    pub entropy_bonus: f64,
+    pub disc_every: usize,
+    pub disc_batch: usize,
+    pub reward: RewardForm,
+    pub absorbing: bool,
+    pub hidden: Vec<usize>,
+    pub gamma: f64,
+    pub tau: f64,
+    pub batch: usize,
+    pub actor_lr: f64,
+    pub critic_lr: f64,
+    pub alpha_lr: f64,
+    pub initial_alpha: f64,
+    pub buffer: usize,
+    pub learning_starts: usize,
+    pub updates_per_step: usize,
+    pub total_steps: usize,
+    pub steps_per_iteration: usize,
+    pub eval_every: usize,
+    pub checkpoint_every: usize,
+}
+
+/// The experiment a run belongs to: the paper's two differ in pairs per iteration and length.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Protocol {
+    /// Figure 2 (sample efficiency): each algorithm's own pairs per iteration (1000, 5000 on
+    /// Ant and Humanoid, 50 000 for vanilla GAIL), for a budget of env steps.
+    #[default]
+    Figure2,
+    /// Table 1: 50 000 pairs per iteration for every algorithm, for the GAIL paper's iteration
+    /// counts (501; 1501 on Humanoid).
+    Table1,
+}
+
+impl Protocol {
+    pub fn name(self) -> &'static str {
+        match self {
+            Protocol::Figure2 => "figure2",
+            Protocol::Table1 => "table1",
+        }
+    }
+}
+
+/// What a protocol fixes of a run, where it departs from the algorithms' own settings.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProtocolPreset {
+    /// Agent pairs per iteration, for every algorithm.
+    pub batch: usize,
+    pub iterations: usize,
+    pub checkpoint_every: usize,
+}
+
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Preset {
@@ -121,6 +186,11 @@ pub struct Preset {
     pub gail: AlgoPreset,
     #[serde(rename = "gail-vanilla")]
     pub gail_vanilla: AlgoPreset,
+    pub table1: ProtocolPreset,
+    #[serde(rename = "bgail-sac")]
+    pub bgail_sac: OffPolicyPreset,
+    #[serde(rename = "gail-sac")]
+    pub gail_sac: OffPolicyPreset,
 }
 
 impl Preset {
@@ -129,7 +199,7 @@ impl Preset {
         let a = match algo {
             Algo::Bgail => &self.bgail,
             Algo::Gail => &self.gail,
-            Algo::GailVanilla | Algo::Bc => &self.gail_vanilla,
+            Algo::GailVanilla | Algo::Bc | Algo::BgailSac | Algo::GailSac => &self.gail_vanilla,
         };
         let i = &self.imitation;
         ImitationConfig {
@@ -169,7 +239,71 @@ impl Preset {
             expert_subsample: a.expert_subsample,
             checkpoint_every: a.checkpoint_every.unwrap_or(i.checkpoint_every),
             true_reward: false,
+            protocol: Protocol::Figure2,
         }
+    }
+}
+
+impl Preset {
+    /// The full configuration of an off-policy algorithm (`bgail-sac`, `gail-sac`).
+    pub fn offpolicy_config(&self, algo: Algo) -> OffPolicyConfig {
+        let p = if algo == Algo::BgailSac { &self.bgail_sac } else { &self.gail_sac };
+        let i = &self.imitation;
+        OffPolicyConfig {
+            algo,
+            sac: SacConfig {
+                hidden: p.hidden.clone(),
+                gamma: p.gamma,
+                tau: p.tau,
+                batch: p.batch,
+                actor_lr: p.actor_lr,
+                critic_lr: p.critic_lr,
+                alpha_lr: p.alpha_lr,
+                initial_alpha: p.initial_alpha,
+                buffer: p.buffer,
+                learning_starts: p.learning_starts,
+                updates_per_step: p.updates_per_step,
+            },
+            disc: DiscConfig {
+                particles: p.particles,
+                hidden: i.disc_hidden.clone(),
+                lr: p.disc_lr,
+                updates: 1,
+                entropy_bonus: p.entropy_bonus,
+                likelihood: p.likelihood,
+                prior_std: p.prior_std,
+                class_means: false,
+                norm_floor: i.norm_floor,
+            },
+            reward: p.reward,
+            absorbing: p.absorbing,
+            true_reward: false,
+            total_steps: p.total_steps,
+            steps_per_iteration: p.steps_per_iteration,
+            eval_every: p.eval_every,
+            checkpoint_every: p.checkpoint_every,
+            disc_every: p.disc_every,
+            disc_batch: p.disc_batch,
+        }
+    }
+
+    /// SAC on the env's reward (`zoo expert --algo sac`): `gail-sac`'s generator, with no
+    /// particles and no absorbing states (a termination stops bootstrapping).
+    pub fn sac_expert_config(&self) -> OffPolicyConfig {
+        OffPolicyConfig { true_reward: true, absorbing: false, ..self.offpolicy_config(Algo::GailSac) }
+    }
+
+    /// `algo`'s configuration under `protocol`: Table 1 sets the pairs per iteration, the length
+    /// and the checkpoint interval; every other setting is the algorithm's own.
+    pub fn protocol_config(&self, algo: Algo, protocol: Protocol) -> ImitationConfig {
+        let mut config = self.imitation_config(algo);
+        if protocol == Protocol::Table1 {
+            config.batch = self.table1.batch;
+            config.iterations = self.table1.iterations;
+            config.checkpoint_every = self.table1.checkpoint_every;
+            config.protocol = protocol;
+        }
+        config
     }
 }
 
@@ -214,6 +348,26 @@ mod tests {
                 ),
                 "{id}"
             );
+        }
+    }
+
+    /// Table 1 is Ho & Ermon's pipeline: 50 000 pairs per iteration and 501 iterations (1501 on
+    /// Humanoid) for every column; the rest of each column is as in Figure 2.
+    #[test]
+    fn table1_runs_the_gail_papers_pipeline() {
+        for (id, _) in PRESETS {
+            let p = preset(id);
+            for algo in [Algo::Bgail, Algo::Gail, Algo::GailVanilla] {
+                let (t1, f2) = (p.protocol_config(algo, Protocol::Table1), p.protocol_config(algo, Protocol::Figure2));
+                assert_eq!(t1.batch, 50_000, "{id}");
+                assert_eq!(t1.iterations, if id == "Humanoid-v5" { 1501 } else { 501 }, "{id}");
+                assert!(t1.checkpoint_every <= 10, "{id}: a learning-curve point every 10 iterations at least");
+                assert_eq!(
+                    (&t1.agent, &t1.disc, t1.expert_subsample),
+                    (&f2.agent, &f2.disc, f2.expert_subsample),
+                    "{id}"
+                );
+            }
         }
     }
 }

@@ -348,6 +348,7 @@ pub fn truncate_metrics(path: &Path, iteration: usize, header: &str) -> Result<(
 fn is_run_file(name: &str) -> bool {
     name == "metrics.csv"
         || name == "eval.json"
+        || name == "replay.bin"
         || (name.starts_with("ckpt-") || name == "last.safetensors") && name.ends_with(".safetensors")
         || name.starts_with("events.out.tfevents.")
 }
@@ -454,6 +455,10 @@ pub trait Training {
     /// says whether a checkpoint follows, which the imitator evaluates its policy for; what it
     /// adds there goes into the checkpoint's metadata.
     fn record(&mut self, stats: &Self::Stats, checkpointing: bool) -> Result<Record>;
+    /// Makes what the checkpoint will refer to durable (an off-policy run's replay file).
+    fn before_checkpoint(&mut self) -> Result<()> {
+        Ok(())
+    }
     fn checkpoint(&self) -> Result<crate::checkpoint::Checkpoint>;
 }
 
@@ -495,6 +500,7 @@ pub fn drive<T: Training>(training: &mut T, dir: &RunDir, progress: bool, stop_a
         let stop = stop_requested();
         if checkpointing || stop.is_some() {
             metrics.flush()?;
+            training.before_checkpoint()?;
             let mut ckpt = training.checkpoint()?;
             for (key, value) in &record.checkpoint_meta {
                 ckpt.set_meta(key, value);

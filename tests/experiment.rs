@@ -43,6 +43,7 @@ fn runner(root: &Path, budget: usize) -> Runner {
     Runner {
         zoo: PathBuf::from(env!("CARGO_BIN_EXE_zoo")),
         root: root.to_path_buf(),
+        protocol: zoo::preset::Protocol::Figure2,
         budget,
         episodes: 2,
         experts: repo("checkpoints/experts"),
@@ -210,6 +211,7 @@ fn grid_refuses_bad_input() {
     let runner = Runner {
         zoo: PathBuf::from(env!("CARGO_BIN_EXE_zoo")),
         root: empty.join("results"),
+        protocol: zoo::preset::Protocol::Figure2,
         budget: 1000,
         episodes: 1,
         experts: experts.clone(),
@@ -297,5 +299,57 @@ fn report_tables_match_hand_computed_figures() {
     assert_eq!((w, h), (560, 420));
     let svg = std::fs::read_to_string(root.join("curves.svg")).unwrap();
     assert!(svg.contains("Hopper-v5 (11, 3)") && svg.contains("bgail") && svg.contains("expert"));
+    assert!(md.contains("## Figure 2's protocol") && !md.contains("## Table 1's protocol"), "{md}");
+
+    // Table 1's grid beside it, in table1/: the report gives both, each under its protocol.
+    let table1 = root.join("table1");
+    std::fs::create_dir_all(table1.join("hopper")).unwrap();
+    std::fs::copy(root.join("hopper/expert.json"), table1.join("hopper/expert.json")).unwrap();
+    write_run(&table1, "gail-vanilla-s0", &[(50_000, 400.0), (100_000, 700.0)], 90.0, Some(650.0));
+    let (code, stdout, stderr) = zoo(&["report", "--results", &root.display().to_string()]);
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    let md = std::fs::read_to_string(root.join("report.md")).unwrap();
+    let (figure2, table1_part) = md.split_once("## Table 1's protocol").unwrap_or_else(|| panic!("{md}"));
+    assert!(figure2.contains("## Figure 2's protocol") && figure2.contains("901.00 ± 1.50 (3rd of 5"), "{md}");
+    assert!(!figure2.contains("650.00"), "{md}");
+    assert!(table1_part.contains("| 650.00 ± 1.50 (1st of 1: seed 0, 0.65× expert) |"), "{md}");
+    assert!(table1_part.contains("curves-table1.png") && root.join("curves-table1.png").exists());
     std::fs::remove_dir_all(&root).unwrap();
+}
+
+/// Table 1's grid runs every column at 50 000 pairs for the GAIL paper's iteration counts, in
+/// its own folder, and its length is not a budget to set.
+#[test]
+fn table1_protocol_lists_the_papers_iteration_counts_in_its_own_folder() {
+    let root = scratch("table1-list");
+    let results = root.join("results");
+    std::fs::create_dir_all(&root).unwrap();
+    let (code, stdout, stderr) = zoo(&[
+        "experiment",
+        "--protocol",
+        "table1",
+        "--env",
+        "hopper,humanoid",
+        "--algo",
+        "bgail,gail-vanilla",
+        "--seeds",
+        "1",
+        "--results",
+        results.to_str().unwrap(),
+        "--list",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert_eq!(lines.len(), 4, "{stdout}");
+    assert!(lines[0].contains("hopper bgail s0") && lines[0].contains(" 501 iters"), "{stdout}");
+    assert!(lines[1].contains("hopper gail-vanilla s0") && lines[1].contains(" 501 iters"), "{stdout}");
+    assert!(lines[2].contains("humanoid bgail s0") && lines[2].contains(" 1501 iters"), "{stdout}");
+    let (code, _, stderr) = zoo(&["experiment", "--protocol", "table1", "--steps", "1000", "--list"]);
+    assert_eq!(code, 1);
+    assert!(stderr.contains("--protocol table1 fixes each run's length"), "{stderr}");
+    // Figure 2's default is unchanged: 1.5 M steps, each algorithm at its own pairs.
+    let (code, stdout, _) =
+        zoo(&["experiment", "--env", "hopper", "--algo", "bgail,gail-vanilla", "--seeds", "1", "--list"]);
+    assert_eq!(code, 0);
+    assert!(stdout.contains("1500 iters") && stdout.contains("  30 iters"), "{stdout}");
 }

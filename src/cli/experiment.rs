@@ -9,6 +9,7 @@ use clap::Args;
 use super::shipped;
 use zoo::envs;
 use zoo::imitation::trainer::Algo;
+use zoo::preset::Protocol;
 
 #[derive(Args)]
 pub struct ExperimentArgs {
@@ -21,15 +22,21 @@ pub struct ExperimentArgs {
     /// Seeds 0..N.
     #[arg(long, default_value_t = 3)]
     seeds: u64,
-    /// Env steps per run.
-    #[arg(long, default_value_t = 1_500_000, alias = "budget")]
-    steps: usize,
+    /// The experiment: Figure 2's (each algorithm's own pairs per iteration, for --steps env
+    /// steps a run) or Table 1's (50 000 pairs per iteration for every algorithm, for the GAIL
+    /// paper's 501 iterations, 1501 on Humanoid).
+    #[arg(long, value_enum, default_value_t = Protocol::Figure2)]
+    protocol: Protocol,
+    /// Env steps per run, under Figure 2's protocol (default 1 500 000).
+    #[arg(long, alias = "budget")]
+    steps: Option<usize>,
     /// Trajectories of each run's final evaluation.
     #[arg(long, default_value_t = 50)]
     episodes: usize,
-    /// Results folder: one subfolder per run, <task>/<algo>-s<seed>.
-    #[arg(long, default_value = "results", alias = "out")]
-    results: PathBuf,
+    /// Results folder: one subfolder per run, <task>/<algo>-s<seed> (default: results, and
+    /// results/table1 for Table 1's protocol).
+    #[arg(long, alias = "out")]
+    results: Option<PathBuf>,
     /// The experts each task's return is compared with (<task>.safetensors; default: the
     /// shipped ones).
     #[arg(long)]
@@ -48,13 +55,24 @@ pub struct ExperimentArgs {
 
 pub fn run(args: ExperimentArgs) -> Result<ExitCode> {
     use zoo::experiment::{Grid, Runner, cell_state};
+    if args.protocol == Protocol::Table1 && args.steps.is_some() {
+        anyhow::bail!(
+            "--protocol table1 fixes each run's length (the GAIL paper's 501 iterations of 50 000 pairs, 1501 on \
+             Humanoid); drop --steps"
+        );
+    }
+    let budget = args.steps.unwrap_or(1_500_000);
+    let results = args.results.clone().unwrap_or_else(|| match args.protocol {
+        Protocol::Figure2 => PathBuf::from("results"),
+        Protocol::Table1 => PathBuf::from("results/table1"),
+    });
     let tasks = args.env.iter().map(|t| envs::task_by_name(t)).collect::<Result<Vec<_>, _>>()?;
     let grid = Grid::new(tasks, args.algo, (0..args.seeds).collect())?;
     let mut cells = grid.cells();
     if args.list {
         for (i, cell) in cells.iter().enumerate() {
-            let iterations = cell.iterations(args.steps);
-            let state = cell_state(&cell.dir(&args.results), iterations);
+            let iterations = cell.iterations_under(args.protocol, budget);
+            let state = cell_state(&cell.dir(&results), iterations);
             println!("{i:>4}  {:<28} {iterations:>6} iters  {state}", cell.label());
         }
         return Ok(ExitCode::SUCCESS);
@@ -71,8 +89,9 @@ pub fn run(args: ExperimentArgs) -> Result<ExitCode> {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let runner = Runner {
         zoo: std::env::current_exe().context("locating the zoo binary")?,
-        root: args.results.clone(),
-        budget: args.steps,
+        root: results.clone(),
+        protocol: args.protocol,
+        budget,
         episodes: args.episodes,
         experts: args.experts.unwrap_or_else(|| shipped("checkpoints/experts")),
         verbose: true,
@@ -81,8 +100,8 @@ pub fn run(args: ExperimentArgs) -> Result<ExitCode> {
     println!(
         "{} runs in {}; `zoo report --results {}` summarises them",
         cells.len(),
-        args.results.display(),
-        args.results.display()
+        results.display(),
+        results.display()
     );
     Ok(ExitCode::SUCCESS)
 }

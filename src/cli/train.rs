@@ -32,9 +32,14 @@ pub struct TrainArgs {
     /// length: a finished run continues to it.
     #[arg(long)]
     iters: Option<usize>,
-    /// Agent pairs per iteration (default: the algorithm's preset).
+    /// Agent pairs per iteration (default: the algorithm's preset, or the protocol's).
     #[arg(long)]
     batch: Option<usize>,
+    /// The experiment the run belongs to: Figure 2's (each algorithm's own pairs per iteration)
+    /// or Table 1's (50 000 pairs per iteration for every algorithm, 501 iterations, 1501 on
+    /// Humanoid, a checkpoint every 10). Default: figure2; with --resume, the run's.
+    #[arg(long, value_enum)]
+    protocol: Option<zoo::preset::Protocol>,
     /// Demonstrations: zoo's safetensors, baselines-style .npz (obs, acs, ep_rets) or a Minari
     /// dataset folder (default: the shipped checkpoints/experts/<env>-demos.safetensors; with
     /// --resume, the ones the run records).
@@ -123,6 +128,11 @@ impl Recorded {
         {
             contradictions.push(("--seed", seed.to_string(), self.seed.to_string()));
         }
+        if let Some(p) = args.protocol
+            && p != c.protocol
+        {
+            contradictions.push(("--protocol", p.name().into(), c.protocol.name().into()));
+        }
         if let Some(b) = args.batch
             && b != c.batch
         {
@@ -197,7 +207,7 @@ fn prepare(
     }
     // Behaviour cloning trains BGAIL's policy net.
     let algo = args.algo.filter(|a| *a != Algo::Bc).unwrap_or(Algo::Bgail);
-    let mut config = zoo::preset::preset(spec.id).imitation_config(algo);
+    let mut config = zoo::preset::preset(spec.id).protocol_config(algo, args.protocol.unwrap_or_default());
     if let Some(k) = args.particles {
         anyhow::ensure!(k >= 1, "--particles must be at least 1");
         config.disc.particles = k;

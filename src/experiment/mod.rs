@@ -24,6 +24,7 @@ use anyhow::{Context, Result, bail};
 use crate::checkpoint::write_atomic;
 use crate::envs::Task;
 use crate::imitation::trainer::Algo;
+use crate::preset::Protocol;
 use crate::run::RunError;
 
 /// One run of the grid.
@@ -39,10 +40,20 @@ impl Cell {
         root.join(self.task.spec().name).join(format!("{}-s{}", self.algo.name(), self.seed))
     }
 
-    /// Iterations that spend `budget` env steps at the algorithm's pairs per iteration.
+    /// Iterations that spend `budget` env steps at the algorithm's pairs per iteration
+    /// (Figure 2's protocol).
     pub fn iterations(&self, budget: usize) -> usize {
-        let batch = crate::preset::preset(self.task.spec().id).imitation_config(self.algo).batch;
-        budget.div_ceil(batch).max(1)
+        self.iterations_under(Protocol::Figure2, budget)
+    }
+
+    /// The cell's length under `protocol`: Figure 2's spends `budget` env steps; Table 1's is
+    /// the GAIL paper's iteration count, whatever the budget.
+    pub fn iterations_under(&self, protocol: Protocol, budget: usize) -> usize {
+        let config = crate::preset::preset(self.task.spec().id).protocol_config(self.algo, protocol);
+        match protocol {
+            Protocol::Figure2 => budget.div_ceil(config.batch).max(1),
+            Protocol::Table1 => config.iterations,
+        }
     }
 
     pub fn label(&self) -> String {
@@ -137,7 +148,9 @@ pub struct Runner {
     /// The `zoo` binary the cells run (this one, from the command line).
     pub zoo: PathBuf,
     pub root: PathBuf,
-    /// Env steps per run.
+    /// The experiment the cells belong to.
+    pub protocol: Protocol,
+    /// Env steps per run (Figure 2's protocol; Table 1's fixes its iterations).
     pub budget: usize,
     /// Trajectories of each run's final evaluation (and the expert's).
     pub episodes: usize,
@@ -150,9 +163,14 @@ pub struct Runner {
 
 impl Runner {
     /// Trains and evaluates one cell, or finishes what an earlier, interrupted call started.
+    /// The number of iterations a cell runs for.
+    pub fn iterations(&self, cell: &Cell) -> usize {
+        cell.iterations_under(self.protocol, self.budget)
+    }
+
     pub fn run_cell(&self, cell: &Cell) -> Result<CellState> {
         let dir = cell.dir(&self.root);
-        let iterations = cell.iterations(self.budget);
+        let iterations = self.iterations(cell);
         let before = cell_state(&dir, iterations);
         if before == CellState::Done {
             return Ok(before);
@@ -175,6 +193,8 @@ impl Runner {
             cell.task.spec().name,
             "--algo",
             cell.algo.name(),
+            "--protocol",
+            self.protocol.name(),
             "--seed",
             &seed,
             "--iters",
@@ -301,7 +321,7 @@ impl Runner {
                             Ok(CellState::Done) => "finished earlier, skipped".to_string(),
                             Ok(CellState::Shorter { trained }) => format!(
                                 "lengthened from {trained} to {} iterations in {:.0} s",
-                                cell.iterations(self.budget),
+                                self.iterations(cell),
                                 t.elapsed().as_secs_f64()
                             ),
                             Ok(CellState::Started) => {

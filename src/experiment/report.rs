@@ -1,5 +1,5 @@
-//! `zoo report`: Table 1, the steps-to-90%-of-expert table and the learning curves of Figure 2,
-//! all from the files a grid leaves behind (`metrics.csv`, `eval.json`, `expert.json`), so they
+//! `zoo report`: the median-run table, the steps-to-90%-of-expert table and the learning curves
+//! of each protocol's grid (Figure 2's and Table 1's), all from the files a grid leaves behind (`metrics.csv`, `eval.json`, `expert.json`), so they
 //! regenerate from a commit without any checkpoint.
 
 use std::fmt::Write as _;
@@ -87,7 +87,7 @@ pub fn load(root: &Path) -> Result<Vec<TaskResults>> {
         results.push(TaskResults { task, expert, runs });
     }
     if results.is_empty() {
-        bail!("{} holds no results: run `zoo experiment --out {}` first", root.display(), root.display());
+        bail!("{} holds no results: run `zoo experiment --results {}` first", root.display(), root.display());
     }
     Ok(results)
 }
@@ -276,37 +276,78 @@ pub fn compute_table(results: &[TaskResults]) -> String {
     md
 }
 
-/// Writes `report.md`, `curves.png` and `curves.svg` into `out`; returns their paths.
-pub fn write_report(root: &Path, out: &Path) -> Result<Vec<PathBuf>> {
-    let results = load(root)?;
-    let md = format!(
-        "# Results\n\n\
-         Written by `zoo report` from the `metrics.csv`, `eval.json` and `expert.json` files under this folder.\n\n\
-         ## Table 1: the median run by mean return, mean ± std over its evaluation trajectories\n\n{}\n\
-         ## Env steps to 90% of the expert's return\n\n\
-         First checkpoint whose deterministic return (mean of 5 episodes) reaches 90% of the expert's 50-episode mean.\n\n{}\n\
-         ## Learning curves\n\n\
-         Deterministic return at each checkpoint; the line is the mean over seeds, the band ± one std.\n\n\
-         ![learning curves](curves.png)\n\n\
-         ## Compute\n\n{}",
-        table1(&results),
-        steps_table(&results, 0.9),
-        compute_table(&results)
-    );
+/// One protocol's part of the report: its median-run table, steps to 90% of the expert, curves
+/// and compute, with `curves` (a file name in the report's folder) drawn.
+fn protocol_section(heading: &str, about: &str, results: &[TaskResults], curves: &str) -> String {
     let unfinished: Vec<String> = results
         .iter()
         .flat_map(|t| t.unfinished().map(|r| format!("{} {} s{}", t.task.spec().name, r.algo, r.seed)))
         .collect();
-    let md = if unfinished.is_empty() {
-        md
+    let left_out = if unfinished.is_empty() {
+        String::new()
     } else {
-        format!("{md}\nLeft out, not finished yet: {}.\n", unfinished.join(", "))
+        format!("\nLeft out, not finished yet: {}.\n", unfinished.join(", "))
     };
+    format!(
+        "## {heading}\n\n{about}\n\n\
+         ### The median run by mean return, mean ± std over its evaluation trajectories\n\n{}\n\
+         ### Env steps to 90% of the expert's return\n\n\
+         First checkpoint whose deterministic return (mean of 5 episodes) reaches 90% of the expert's 50-episode mean.\n\n{}\n\
+         ### Learning curves\n\n\
+         Deterministic return at each checkpoint; the line is the mean over seeds, the band ± one std.\n\n\
+         ![learning curves]({curves})\n\n\
+         ### Compute\n\n{}{left_out}\n",
+        table1(results),
+        steps_table(results, 0.9),
+        compute_table(results)
+    )
+}
+
+/// Where Table 1's protocol keeps its cells, inside a results folder.
+pub const TABLE1_FOLDER: &str = "table1";
+
+/// Writes `report.md` into `out`, with a part per protocol found under `root`: Figure 2's
+/// (`root/<task>/…`) and Table 1's (`root/table1/<task>/…`), and each part's curves as PNG and
+/// SVG (`curves.*`, `curves-table1.*`). Returns the paths written.
+pub fn write_report(root: &Path, out: &Path) -> Result<Vec<PathBuf>> {
+    let table1_root = root.join(TABLE1_FOLDER);
+    let figure2 = load(root);
+    let table1 = if table1_root.is_dir() { Some(load(&table1_root)?) } else { None };
+    let mut parts = Vec::new();
+    match (&figure2, &table1) {
+        (Err(_), None) => return figure2.map(|_| Vec::new()),
+        (Ok(results), _) => parts.push((
+            "Figure 2's protocol",
+            "Each algorithm at its own pairs per iteration (1000; 5000 on Ant and Humanoid; 50 000 for vanilla \
+             GAIL) for a budget of env steps: `zoo experiment`.",
+            results,
+            "curves",
+        )),
+        _ => {}
+    }
+    if let Some(results) = &table1 {
+        parts.push((
+            "Table 1's protocol",
+            "Every algorithm at 50 000 pairs per iteration for the GAIL paper's 501 iterations (1501 on Humanoid): \
+             `zoo experiment --protocol table1`, in `table1/`.",
+            results,
+            "curves-table1",
+        ));
+    }
+    let mut md = String::from(
+        "# Results\n\nWritten by `zoo report` from the `metrics.csv`, `eval.json` and `expert.json` files under this folder.\n\n",
+    );
+    let mut written = Vec::new();
+    for (heading, about, results, curves) in parts {
+        md.push_str(&protocol_section(heading, about, results, &format!("{curves}.png")));
+        let (png, svg) = (out.join(format!("{curves}.png")), out.join(format!("{curves}.svg")));
+        super::plot::learning_curves(&panels(results), &png, &svg)?;
+        written.extend([png, svg]);
+    }
     let report = out.join("report.md");
     write_atomic(&report, md.as_bytes()).with_context(|| format!("writing {}", report.display()))?;
-    let (png, svg) = (out.join("curves.png"), out.join("curves.svg"));
-    super::plot::learning_curves(&panels(&results), &png, &svg)?;
-    Ok(vec![report, png, svg])
+    written.insert(0, report);
+    Ok(written)
 }
 
 #[cfg(test)]

@@ -193,6 +193,14 @@ impl Discriminator {
         self.nets.forward_shared(x)?.squeeze(D::Minus1)
     }
 
+    /// Every particle's logit l_k of raw (obs, action) pairs, row-major `[pairs × K]`.
+    pub fn particle_logits(&self, obs: &[f64], actions: &[f64]) -> Result<Vec<f64>> {
+        let k = self.k();
+        let l = to_f64(&self.logits(&self.inputs(obs, actions)?)?)?;
+        let n = l.len() / k;
+        Ok((0..n).flat_map(|i| (0..k).map(move |j| (i, j))).map(|(i, j)| l[j * n + i]).collect())
+    }
+
     /// The predictive cost of raw (obs, action) pairs (eq. 22).
     pub fn predictive_cost(&self, obs: &[f64], actions: &[f64]) -> Result<PredictiveCost> {
         let k = self.k();

@@ -6,6 +6,7 @@ pub mod demos;
 pub mod discriminator;
 pub mod minari;
 pub mod npz;
+pub mod offpolicy;
 pub mod recipe;
 pub mod svgd;
 pub mod trainer;

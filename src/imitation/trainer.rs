@@ -49,6 +49,10 @@ pub enum Algo {
     GailVanilla,
     /// Behaviour cloning: maximum likelihood of the expert's actions.
     Bc,
+    /// Off-policy BGAIL: a SAC generator on the predictive reward of K particles.
+    BgailSac,
+    /// Off-policy GAIL (DAC-like): the same with K = 1.
+    GailSac,
 }
 
 impl Algo {
@@ -58,7 +62,14 @@ impl Algo {
             Algo::Gail => "gail",
             Algo::GailVanilla => "gail-vanilla",
             Algo::Bc => "bc",
+            Algo::BgailSac => "bgail-sac",
+            Algo::GailSac => "gail-sac",
         }
+    }
+
+    /// Whether the generator is SAC, trained off-policy from a replay buffer.
+    pub fn is_off_policy(self) -> bool {
+        matches!(self, Algo::BgailSac | Algo::GailSac)
     }
 }
 
@@ -79,6 +90,10 @@ pub struct ImitationConfig {
     /// reach with the best possible cost, an upper bound for imitating with them.
     #[serde(default)]
     pub true_reward: bool,
+    /// The experiment the run belongs to (absent in configs written before Table 1's protocol
+    /// existed: Figure 2's).
+    #[serde(default)]
+    pub protocol: crate::preset::Protocol,
 }
 
 pub const METRICS_HEADER: &str = "iteration,env_steps,wall_s,mean_return,disc_loss,mean_kl,entropy,cost_disagreement,\

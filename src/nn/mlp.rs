@@ -28,6 +28,18 @@ impl Linear {
         Ok(Self { weight, bias })
     }
 
+    /// PyTorch's default initialisation of a linear layer (Kaiming-uniform with a = √5): weights
+    /// and biases uniform in ±1/√inputs. The SAC nets start this way, as SB3's and CleanRL's do.
+    pub fn uniform(inputs: usize, outputs: usize, dtype: DType, rng: &mut impl Rng) -> Result<Self> {
+        let bound = 1.0 / (inputs as f64).sqrt();
+        let mut draw = |n: usize| -> Vec<f64> { (0..n).map(|_| rng.random_range(-bound..bound)).collect() };
+        let w = draw(inputs * outputs);
+        let b = draw(outputs);
+        let weight = Var::from_tensor(&Tensor::from_vec(w, (outputs, inputs), &DEVICE)?.to_dtype(dtype)?)?;
+        let bias = Var::from_tensor(&Tensor::from_vec(b, outputs, &DEVICE)?.to_dtype(dtype)?)?;
+        Ok(Self { weight, bias })
+    }
+
     pub fn inputs(&self) -> usize {
         self.weight.dims()[1]
     }
@@ -63,10 +75,20 @@ pub fn layer_shapes(inputs: usize, hidden: &[usize], outputs: usize, output_scal
     sizes.windows(2).enumerate().map(|(i, w)| (w[0], w[1], if i == last { output_scale } else { 1.0 })).collect()
 }
 
-/// Linear layers with tanh between them and a linear output.
+/// The non-linearity between an MLP's layers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Activation {
+    /// The on-policy nets' (the BGAIL authors' 2×100 tanh).
+    Tanh,
+    /// The SAC nets' (256×256 ReLU, as SB3's and CleanRL's).
+    Relu,
+}
+
+/// Linear layers with a non-linearity between them and a linear output.
 #[derive(Clone)]
 pub struct Mlp {
     pub layers: Vec<Linear>,
+    pub activation: Activation,
 }
 
 impl Mlp {
@@ -83,7 +105,16 @@ impl Mlp {
             .into_iter()
             .map(|(n_in, n_out, scale)| Linear::new(n_in, n_out, scale, dtype, rng))
             .collect::<Result<Vec<_>>>()?;
-        Ok(Self { layers })
+        Ok(Self { layers, activation: Activation::Tanh })
+    }
+
+    /// A ReLU MLP `inputs → hidden… → outputs` with PyTorch's default initialisation.
+    pub fn relu(inputs: usize, hidden: &[usize], outputs: usize, dtype: DType, rng: &mut impl Rng) -> Result<Self> {
+        let layers = layer_shapes(inputs, hidden, outputs, 1.0)
+            .into_iter()
+            .map(|(n_in, n_out, _)| Linear::uniform(n_in, n_out, dtype, rng))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Self { layers, activation: Activation::Relu })
     }
 
     pub fn inputs(&self) -> usize {
@@ -114,7 +145,10 @@ impl Module for Mlp {
         for (i, layer) in self.layers.iter().enumerate() {
             h = layer.forward(&h)?;
             if i + 1 < self.layers.len() {
-                h = super::tanh::tanh(&h)?;
+                h = match self.activation {
+                    Activation::Tanh => super::tanh::tanh(&h)?,
+                    Activation::Relu => h.relu()?,
+                };
             }
         }
         Ok(h)

@@ -4,7 +4,9 @@
 pub mod agent;
 pub mod expert;
 pub mod gae;
+pub mod replay;
 pub mod rollout;
+pub mod sac;
 pub mod trpo;
 pub mod value;
 

@@ -1,0 +1,490 @@
+//! Soft actor-critic (Haarnoja et al. 2018, "Soft Actor-Critic Algorithms and Applications":
+//! the version with the learned temperature): a tanh-squashed Gaussian actor, twin Q critics
+//! with Polyak-averaged targets, and α tuned towards a target entropy of −|A|.
+//!
+//! Actions live in [−1, 1]ⁿ, the squashed space; [`to_env`] maps them onto the env's bounds.
+//! Each update is one gradient step of the critics, the actor and the temperature on a
+//! minibatch, in that order, as SB3 takes them:
+//! - critics: ½ Σ_i E[(Q_i(s, a) − y)²] with y = r + γ_t (min_i Q̄_i(s', a') − α log π(a'|s')),
+//!   a' ~ π(s'), where γ_t is γ, or 0 where the transition ended the episode;
+//! - actor: E[α log π(ã|s) − min_i Q_i(s, ã)], ã ~ π(s) by reparameterisation;
+//! - temperature: E[−log α · (log π(ã|s) + H̄)], H̄ = −|A|;
+//! - targets: Q̄ ← (1 − τ) Q̄ + τ Q.
+
+use candle_core::{D, DType, Module, Result, Tensor, Var};
+use rand::Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+use crate::nn::{Adam, DEVICE, Mlp, Params, matrix, to_f64};
+
+/// SB3's bounds on the actor's log-std.
+pub const LOG_STD_MIN: f64 = -20.0;
+pub const LOG_STD_MAX: f64 = 2.0;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SacConfig {
+    /// Hidden layers of the actor and of each critic.
+    pub hidden: Vec<usize>,
+    pub gamma: f64,
+    /// Polyak rate of the target critics.
+    pub tau: f64,
+    pub batch: usize,
+    pub actor_lr: f64,
+    pub critic_lr: f64,
+    pub alpha_lr: f64,
+    /// α before any update.
+    pub initial_alpha: f64,
+    /// Transitions the replay buffer keeps.
+    pub buffer: usize,
+    /// Env steps taken with uniform random actions before the first update.
+    pub learning_starts: usize,
+    /// Gradient steps per env step.
+    pub updates_per_step: usize,
+}
+
+impl Default for SacConfig {
+    /// SB3's and CleanRL's defaults (CleanRL's critic learning rate).
+    fn default() -> Self {
+        Self {
+            hidden: vec![256, 256],
+            gamma: 0.99,
+            tau: 0.005,
+            batch: 256,
+            actor_lr: 3e-4,
+            critic_lr: 1e-3,
+            alpha_lr: 1e-3,
+            initial_alpha: 1.0,
+            buffer: 1_000_000,
+            learning_starts: 5_000,
+            updates_per_step: 1,
+        }
+    }
+}
+
+/// A squashed action's log-density: log N(u; μ, σ) − Σ log(1 − tanh²(u)), per row, `[B]`.
+/// log(1 − tanh²(u)) is written 2 (log 2 − u − softplus(−2u)), which stays finite where tanh(u)
+/// rounds to ±1.
+pub fn squashed_log_prob(u: &Tensor, mean: &Tensor, log_std: &Tensor) -> Result<Tensor> {
+    let z = ((u - mean)? / log_std.exp()?)?;
+    let gaussian = ((z.sqr()? * -0.5)? - log_std)?.affine(1.0, -0.5 * (2.0 * std::f64::consts::PI).ln())?;
+    let log_jacobian = ((softplus(&(u * -2.0)?)? + u)?.affine(-2.0, 2.0 * std::f64::consts::LN_2))?;
+    (gaussian - log_jacobian)?.sum(D::Minus1)
+}
+
+/// softplus(x) = log(1 + eˣ), without overflow.
+fn softplus(x: &Tensor) -> Result<Tensor> {
+    x.relu()? + (x.abs()?.neg()?.exp()? + 1.0)?.log()?
+}
+
+/// A squashed action in [−1, 1] onto the env's bounds.
+pub fn to_env(action: &[f64], low: &[f64], high: &[f64]) -> Vec<f64> {
+    action.iter().zip(low.iter().zip(high)).map(|(a, (l, h))| l + 0.5 * (a + 1.0) * (h - l)).collect()
+}
+
+/// The actor: a ReLU MLP giving the mean and log-std of a Gaussian, squashed by tanh.
+#[derive(Clone)]
+pub struct SquashedGaussian {
+    pub net: Mlp,
+    act_dim: usize,
+}
+
+/// Actions drawn by reparameterisation, with their log-densities.
+pub struct Sampled {
+    /// tanh(μ + σ ε), `[B, act_dim]`.
+    pub actions: Tensor,
+    pub log_prob: Tensor,
+}
+
+impl SquashedGaussian {
+    pub fn new(obs_dim: usize, act_dim: usize, hidden: &[usize], dtype: DType, rng: &mut impl Rng) -> Result<Self> {
+        Ok(Self { net: Mlp::relu(obs_dim, hidden, 2 * act_dim, dtype, rng)?, act_dim })
+    }
+
+    pub fn act_dim(&self) -> usize {
+        self.act_dim
+    }
+
+    /// Mean and clamped log-std of u, each `[B, act_dim]`.
+    pub fn gaussian(&self, obs: &Tensor) -> Result<(Tensor, Tensor)> {
+        let out = self.net.forward(obs)?;
+        let mean = out.narrow(D::Minus1, 0, self.act_dim)?;
+        let log_std = out.narrow(D::Minus1, self.act_dim, self.act_dim)?.clamp(LOG_STD_MIN, LOG_STD_MAX)?;
+        Ok((mean, log_std))
+    }
+
+    /// ã = tanh(μ + σ ε) for the given standard-normal noise `[B, act_dim]`, differentiable in
+    /// the actor's parameters.
+    pub fn sample(&self, obs: &Tensor, noise: &Tensor) -> Result<Sampled> {
+        let (mean, log_std) = self.gaussian(obs)?;
+        let u = (&mean + (log_std.exp()? * noise)?)?;
+        Ok(Sampled { actions: u.tanh()?, log_prob: squashed_log_prob(&u, &mean, &log_std)? })
+    }
+
+    /// The deterministic action: tanh of the mean.
+    pub fn mode(&self, obs: &Tensor) -> Result<Tensor> {
+        self.gaussian(obs)?.0.tanh()
+    }
+}
+
+/// Twin Q networks on [s, a] and their Polyak-averaged targets.
+pub struct TwinCritic {
+    pub q: [Mlp; 2],
+    pub target: [Mlp; 2],
+}
+
+impl TwinCritic {
+    pub fn new(obs_dim: usize, act_dim: usize, hidden: &[usize], dtype: DType, rng: &mut impl Rng) -> Result<Self> {
+        let q = [
+            Mlp::relu(obs_dim + act_dim, hidden, 1, dtype, rng)?,
+            Mlp::relu(obs_dim + act_dim, hidden, 1, dtype, rng)?,
+        ];
+        let target = [copy_mlp(&q[0])?, copy_mlp(&q[1])?];
+        Ok(Self { q, target })
+    }
+
+    fn values(nets: &[Mlp; 2], obs: &Tensor, actions: &Tensor) -> Result<[Tensor; 2]> {
+        let x = Tensor::cat(&[obs, actions], D::Minus1)?;
+        Ok([nets[0].forward(&x)?.squeeze(D::Minus1)?, nets[1].forward(&x)?.squeeze(D::Minus1)?])
+    }
+
+    /// Q̄ ← (1 − τ) Q̄ + τ Q.
+    fn polyak(&self, tau: f64) -> Result<()> {
+        for (q, target) in self.q.iter().zip(&self.target) {
+            for (l, t) in q.layers.iter().zip(&target.layers) {
+                for (v, tv) in [(&l.weight, &t.weight), (&l.bias, &t.bias)] {
+                    tv.set(&((tv.as_tensor() * (1.0 - tau))? + (v.as_tensor() * tau)?)?)?;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A fresh MLP with `mlp`'s parameters (new variables, not shared).
+pub fn copy_mlp(mlp: &Mlp) -> Result<Mlp> {
+    let layers = mlp
+        .layers
+        .iter()
+        .map(|l| {
+            Ok(crate::nn::Linear {
+                weight: Var::from_tensor(&l.weight.as_tensor().copy()?)?,
+                bias: Var::from_tensor(&l.bias.as_tensor().copy()?)?,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(Mlp { layers, activation: mlp.activation })
+}
+
+/// A minibatch of transitions, as the nets see them.
+pub struct SacBatch {
+    pub obs: Tensor,
+    /// Squashed actions in [−1, 1].
+    pub actions: Tensor,
+    pub rewards: Tensor,
+    pub next_obs: Tensor,
+    /// γ, or 0 where the transition ended the episode (a termination; not a time limit).
+    pub discounts: Tensor,
+}
+
+impl SacBatch {
+    /// From row-major f32 values: `rows` rows of each.
+    pub fn new(
+        obs: &[f32],
+        actions: &[f32],
+        rewards: &[f32],
+        next_obs: &[f32],
+        discounts: &[f32],
+        rows: usize,
+    ) -> Result<Self> {
+        let t = |v: &[f32], cols: usize| Tensor::from_slice(v, (rows, cols), &DEVICE);
+        Ok(Self {
+            obs: t(obs, obs.len() / rows)?,
+            actions: t(actions, actions.len() / rows)?,
+            rewards: Tensor::from_slice(rewards, rows, &DEVICE)?,
+            next_obs: t(next_obs, next_obs.len() / rows)?,
+            discounts: Tensor::from_slice(discounts, rows, &DEVICE)?,
+        })
+    }
+
+    pub fn len(&self) -> usize {
+        self.rewards.dims()[0]
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// What one update measured.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SacStats {
+    pub critic_loss: f64,
+    pub actor_loss: f64,
+    pub alpha: f64,
+    /// −E[log π]: the policy's entropy, estimated on the minibatch.
+    pub entropy: f64,
+    pub mean_q: f64,
+}
+
+/// The learner: actor, critics, temperature and their optimisers.
+pub struct Sac {
+    pub config: SacConfig,
+    pub actor: SquashedGaussian,
+    pub critic: TwinCritic,
+    pub log_alpha: f64,
+    pub target_entropy: f64,
+    pub actor_adam: Adam,
+    pub critic_adam: Adam,
+    pub alpha_adam: Adam,
+}
+
+/// `[rows, cols]` standard-normal noise.
+pub fn normal_noise(rows: usize, cols: usize, rng: &mut impl Rng) -> Result<Tensor> {
+    let v: Vec<f32> = (0..rows * cols).map(|_| rng.sample::<f64, _>(StandardNormal) as f32).collect();
+    Tensor::from_vec(v, (rows, cols), &DEVICE)
+}
+
+fn scalar(t: &Tensor) -> Result<f64> {
+    Ok(to_f64(t)?[0])
+}
+
+impl Sac {
+    pub fn new(obs_dim: usize, act_dim: usize, config: SacConfig, rng: &mut impl Rng) -> Result<Self> {
+        let actor = SquashedGaussian::new(obs_dim, act_dim, &config.hidden, DType::F32, rng)?;
+        let critic = TwinCritic::new(obs_dim, act_dim, &config.hidden, DType::F32, rng)?;
+        let actor_adam = Adam::new(Params::new(actor.net.named_vars()).len(), config.actor_lr);
+        let critic_adam = Adam::new(Self::critic_params(&critic).len(), config.critic_lr);
+        let alpha_adam = Adam::new(1, config.alpha_lr);
+        Ok(Self {
+            log_alpha: config.initial_alpha.ln(),
+            target_entropy: -(act_dim as f64),
+            config,
+            actor,
+            critic,
+            actor_adam,
+            critic_adam,
+            alpha_adam,
+        })
+    }
+
+    fn critic_params(critic: &TwinCritic) -> Params {
+        let mut vars = Vec::new();
+        for (i, q) in critic.q.iter().enumerate() {
+            vars.extend(q.named_vars().into_iter().map(|(n, v)| (format!("q{i}.{n}"), v)));
+        }
+        Params::new(vars)
+    }
+
+    pub fn alpha(&self) -> f64 {
+        self.log_alpha.exp()
+    }
+
+    /// The soft Bellman target y = r + γ_t (min_i Q̄_i(s', a') − α log π(a'|s')), a' ~ π(s'),
+    /// outside the graph.
+    pub fn critic_target(&self, batch: &SacBatch, noise: &Tensor) -> Result<Tensor> {
+        let next = self.actor.sample(&batch.next_obs, noise)?;
+        let [q1, q2] = TwinCritic::values(&self.critic.target, &batch.next_obs, &next.actions)?;
+        let soft = (q1.minimum(&q2)? - (next.log_prob * self.alpha())?)?;
+        Ok((&batch.rewards + (&batch.discounts * soft)?)?.detach())
+    }
+
+    /// ½ Σ_i mean (Q_i(s, a) − y)².
+    pub fn critic_loss(&self, batch: &SacBatch, target: &Tensor) -> Result<Tensor> {
+        let [q1, q2] = TwinCritic::values(&self.critic.q, &batch.obs, &batch.actions)?;
+        let l1 = (q1 - target)?.sqr()?.mean_all()?;
+        let l2 = (q2 - target)?.sqr()?.mean_all()?;
+        (l1 + l2)? * 0.5
+    }
+
+    /// mean(α log π(ã|s) − min_i Q_i(s, ã)), and the log-densities (for the temperature).
+    pub fn actor_loss(&self, obs: &Tensor, noise: &Tensor) -> Result<(Tensor, Tensor)> {
+        let sampled = self.actor.sample(obs, noise)?;
+        let [q1, q2] = TwinCritic::values(&self.critic.q, obs, &sampled.actions)?;
+        let loss = ((&sampled.log_prob * self.alpha())? - q1.minimum(&q2)?)?.mean_all()?;
+        Ok((loss, sampled.log_prob))
+    }
+
+    /// d/d log α of mean(−log α · (log π + H̄)): −mean(log π + H̄).
+    pub fn alpha_gradient(&self, log_prob: &[f64]) -> f64 {
+        -(log_prob.iter().sum::<f64>() / log_prob.len().max(1) as f64 + self.target_entropy)
+    }
+
+    /// One gradient step of the critics, the actor and the temperature, then the targets' Polyak
+    /// step. The noise is drawn from `rng` (the next actions', then the actor's).
+    pub fn update(&mut self, batch: &SacBatch, rng: &mut impl Rng) -> Result<SacStats> {
+        let (rows, act_dim) = (batch.len(), self.actor.act_dim());
+        let next_noise = normal_noise(rows, act_dim, rng)?;
+        let noise = normal_noise(rows, act_dim, rng)?;
+
+        let target = self.critic_target(batch, &next_noise)?;
+        let critic_loss = self.critic_loss(batch, &target)?;
+        let critic_params = Self::critic_params(&self.critic);
+        descend(&critic_params, &mut self.critic_adam, &critic_loss)?;
+
+        let (actor_loss, log_prob) = self.actor_loss(&batch.obs, &noise)?;
+        let actor_params = Params::new(self.actor.net.named_vars());
+        descend(&actor_params, &mut self.actor_adam, &actor_loss)?;
+
+        let log_prob = to_f64(&log_prob)?;
+        let mut log_alpha = [self.log_alpha];
+        self.alpha_adam.descend(&mut log_alpha, &[self.alpha_gradient(&log_prob)]);
+        self.log_alpha = log_alpha[0];
+
+        self.critic.polyak(self.config.tau)?;
+        let [q1, _] = TwinCritic::values(&self.critic.q, &batch.obs, &batch.actions)?;
+        Ok(SacStats {
+            critic_loss: scalar(&critic_loss)?,
+            actor_loss: scalar(&actor_loss)?,
+            alpha: self.alpha(),
+            entropy: -log_prob.iter().sum::<f64>() / rows as f64,
+            mean_q: scalar(&q1.mean_all()?)?,
+        })
+    }
+
+    /// The actor's deterministic action for one observation: the squashed mean.
+    pub fn act_mode(&self, obs: &[f64]) -> Result<Vec<f64>> {
+        to_f64(&self.actor.mode(&matrix(obs, 1, obs.len(), DType::F32)?)?)
+    }
+
+    /// An action sampled from the actor for one observation.
+    pub fn act_sampled(&self, obs: &[f64], rng: &mut impl Rng) -> Result<Vec<f64>> {
+        let x = matrix(obs, 1, obs.len(), DType::F32)?;
+        to_f64(&self.actor.sample(&x, &normal_noise(1, self.actor.act_dim(), rng)?)?.actions)
+    }
+}
+
+/// One Adam step of `params` down the gradient of `loss`.
+fn descend(params: &Params, adam: &mut Adam, loss: &Tensor) -> Result<()> {
+    let grad = params.flat_grad(&loss.backward()?)?;
+    let mut theta = params.flatten()?;
+    adam.descend(&mut theta, &grad);
+    params.set_flat(&theta)
+}
+
+/// Checkpoint I/O: tensors `sac.actor.*`, `sac.q<i>.*`, `sac.target<i>.*` and the optimisers'
+/// `sac_adam.<actor|critic|alpha>.*`, metadata `sac.log_alpha`.
+impl Sac {
+    fn named_nets(&self) -> Vec<(String, &Mlp)> {
+        let mut nets = vec![("sac.actor".to_string(), &self.actor.net)];
+        for i in 0..2 {
+            nets.push((format!("sac.q{i}"), &self.critic.q[i]));
+            nets.push((format!("sac.target{i}"), &self.critic.target[i]));
+        }
+        nets
+    }
+
+    pub fn write_to(&self, ckpt: &mut crate::checkpoint::Checkpoint) -> Result<()> {
+        for (prefix, net) in self.named_nets() {
+            for (name, var) in net.named_vars() {
+                ckpt.insert(format!("{prefix}.{name}"), var.dims().to_vec(), to_f64(var.as_tensor())?);
+            }
+        }
+        for (name, adam) in [("actor", &self.actor_adam), ("critic", &self.critic_adam), ("alpha", &self.alpha_adam)] {
+            ckpt.insert_vec(format!("sac_adam.{name}.m"), adam.m.clone());
+            ckpt.insert_vec(format!("sac_adam.{name}.v"), adam.v.clone());
+            ckpt.insert_vec(format!("sac_adam.{name}.t"), vec![adam.t as f64]);
+        }
+        ckpt.insert_vec("sac.log_alpha", vec![self.log_alpha]);
+        ckpt.set_meta("sac", serde_json::to_string(&self.config).expect("SAC config serialises"));
+        Ok(())
+    }
+
+    /// Rebuilds a learner written by [`Sac::write_to`] (its optimisers too, with `with_optimisers`).
+    pub fn read_from(
+        ckpt: &crate::checkpoint::Checkpoint,
+        obs_dim: usize,
+        act_dim: usize,
+        path: &str,
+        with_optimisers: bool,
+    ) -> anyhow::Result<Self> {
+        use crate::checkpoint::CheckpointError;
+        let mismatch = |reason: String| CheckpointError::Mismatch { path: path.into(), reason };
+        let config: SacConfig =
+            serde_json::from_str(ckpt.meta("sac").ok_or_else(|| mismatch("no SAC config in its metadata".into()))?)
+                .map_err(|e| mismatch(format!("SAC config does not parse: {e}")))?;
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+        let mut sac = Sac::new(obs_dim, act_dim, config, &mut rng)?;
+        for (prefix, net) in sac.named_nets() {
+            for (name, var) in net.named_vars() {
+                let data = ckpt.tensor(&format!("{prefix}.{name}"), var.elem_count(), path)?;
+                var.set(&Tensor::from_slice(data, var.shape(), &DEVICE)?.to_dtype(var.dtype())?)?;
+            }
+        }
+        sac.log_alpha = ckpt.tensor("sac.log_alpha", 1, path)?[0];
+        if with_optimisers {
+            for (name, adam) in
+                [("actor", &mut sac.actor_adam), ("critic", &mut sac.critic_adam), ("alpha", &mut sac.alpha_adam)]
+            {
+                let n = adam.m.len();
+                adam.m = ckpt.tensor(&format!("sac_adam.{name}.m"), n, path)?.to_vec();
+                adam.v = ckpt.tensor(&format!("sac_adam.{name}.v"), n, path)?.to_vec();
+                adam.t = ckpt.tensor(&format!("sac_adam.{name}.t"), 1, path)?[0] as u64;
+            }
+        }
+        Ok(sac)
+    }
+}
+
+/// The actor as plain arrays, for evaluation and serving: a ReLU MLP on the observation (with
+/// the absorbing indicator, 0, appended where the learner used absorbing states), the squashed
+/// mean (or a sample), mapped onto the env's bounds.
+pub struct SquashedActor {
+    /// (weight `[out × in]` row-major, bias) per layer.
+    layers: Vec<(Vec<f64>, Vec<f64>)>,
+    act_dim: usize,
+    absorbing: bool,
+    low: Vec<f64>,
+    high: Vec<f64>,
+}
+
+impl SquashedActor {
+    pub fn from_sac(sac: &Sac, low: &[f64], high: &[f64], absorbing: bool) -> Result<Self> {
+        let layers = sac
+            .actor
+            .net
+            .layers
+            .iter()
+            .map(|l| Ok((to_f64(l.weight.as_tensor())?, to_f64(l.bias.as_tensor())?)))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Self { layers, act_dim: sac.actor.act_dim(), absorbing, low: low.to_vec(), high: high.to_vec() })
+    }
+
+    /// Mean and clamped log-std of the pre-squash Gaussian.
+    fn gaussian(&self, obs: &[f64]) -> (Vec<f64>, Vec<f64>) {
+        let mut x = obs.to_vec();
+        if self.absorbing {
+            x.push(0.0);
+        }
+        for (i, (w, b)) in self.layers.iter().enumerate() {
+            let inputs = x.len();
+            let mut y: Vec<f64> = b
+                .iter()
+                .enumerate()
+                .map(|(o, bo)| bo + w[o * inputs..(o + 1) * inputs].iter().zip(&x).map(|(a, c)| a * c).sum::<f64>())
+                .collect();
+            if i + 1 < self.layers.len() {
+                y.iter_mut().for_each(|v| *v = v.max(0.0));
+            }
+            x = y;
+        }
+        let log_std = x[self.act_dim..].iter().map(|v| v.clamp(LOG_STD_MIN, LOG_STD_MAX)).collect();
+        x.truncate(self.act_dim);
+        (x, log_std)
+    }
+}
+
+impl crate::eval::Actor for SquashedActor {
+    fn act(&self, obs: &[f64], noise: Option<&mut rand_chacha::ChaCha8Rng>) -> std::result::Result<Vec<f64>, String> {
+        let (mean, log_std) = self.gaussian(obs);
+        let u: Vec<f64> = match noise {
+            None => mean,
+            Some(rng) => {
+                mean.iter().zip(&log_std).map(|(m, s)| m + s.exp() * rng.sample::<f64, _>(StandardNormal)).collect()
+            }
+        };
+        let squashed: Vec<f64> = u.iter().map(|v| v.tanh()).collect();
+        Ok(to_env(&squashed, &self.low, &self.high))
+    }
+}
