@@ -25,6 +25,12 @@ build=$(cat "$results/BUILD")
 short=${build:0:7}
 bin=$root/target/grid/zoo-$short
 make mujoco >/dev/null
+mkdir -p "$root/target/grid"
+if [ ! -x "$bin" ] && [ "$(git rev-parse HEAD)" = "$build" ] && git diff --quiet HEAD -- src models Cargo.toml Cargo.lock build.rs; then
+  # This checkout is the grid's commit: its own build is the grid's.
+  cargo build --release -q --bin zoo
+  cp target/release/zoo "$bin"
+fi
 if [ ! -x "$bin" ]; then
   tree=$root/target/grid/tree-$short
   [ -d "$tree" ] || git worktree add --detach "$tree" "$build" >/dev/null
