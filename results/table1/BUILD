@@ -1,0 +1,1 @@
+8bf7acd74ac19ea2d583e2fadcbe26177f789c2b
