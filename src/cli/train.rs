@@ -32,6 +32,11 @@ pub struct TrainArgs {
     /// length: a finished run continues to it.
     #[arg(long)]
     iters: Option<usize>,
+    /// Env steps to train for, instead of --iters (the off-policy algorithms count in steps;
+    /// on-policy, the iterations that spend them at the batch size). With --resume, the run's
+    /// new length.
+    #[arg(long, conflicts_with = "iters")]
+    steps: Option<usize>,
     /// Agent pairs per iteration (default: the algorithm's preset, or the protocol's).
     #[arg(long)]
     batch: Option<usize>,
@@ -212,12 +217,13 @@ fn prepare(
         anyhow::ensure!(k >= 1, "--particles must be at least 1");
         config.disc.particles = k;
     }
-    if let Some(n) = args.iters {
-        config.iterations = n;
-    }
     if let Some(b) = args.batch {
         anyhow::ensure!(b >= 1, "--batch must be at least 1");
         config.batch = b;
+    }
+    let iters = args.iters.or(args.steps.map(|s| s.div_ceil(config.batch).max(1)));
+    if let Some(n) = iters {
+        config.iterations = n;
     }
     if let Some(l) = args.likelihood {
         config.disc.likelihood = l;
@@ -236,7 +242,7 @@ fn prepare(
         workers: args.workers,
         progress: true,
         stop_after: None,
-        extend_to: if dir.resuming { args.iters } else { None },
+        extend_to: if dir.resuming { iters } else { None },
     };
     Ok((task, demos, config, opts))
 }
@@ -252,6 +258,14 @@ pub fn run(args: TrainArgs) -> Result<ExitCode> {
     };
     // The folder is locked before anything is loaded, so a second writer is refused at once.
     let dir = RunDir::open(&out, args.resume, args.overwrite)?;
+    let recorded_algo = if dir.resuming {
+        Checkpoint::load(&zoo::run::last_path(&dir.path))?.meta("algo").and_then(|a| Algo::from_str(a, true).ok())
+    } else {
+        None
+    };
+    if recorded_algo.unwrap_or(algo).is_off_policy() {
+        return run_offpolicy(&args, dir, recorded_algo.unwrap_or(algo));
+    }
     if algo == Algo::Bc {
         if args.resume {
             dir.abandon();
@@ -278,6 +292,113 @@ pub fn run(args: TrainArgs) -> Result<ExitCode> {
     };
     let algo = if dir.resuming { Recorded::load(&dir)?.config.algo } else { algo };
     let last = zoo::imitation::trainer::train_in(dir, task, &demos, config, &opts)?;
+    println!("{} on {}: {}", algo.name(), task.spec().id, last.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `zoo train --algo bgail-sac|gail-sac`: the off-policy loop (`zoo::imitation::offpolicy`),
+/// with the same lock, stop, resume and flag checks as the on-policy algorithms.
+fn run_offpolicy(args: &TrainArgs, dir: RunDir, algo: Algo) -> Result<ExitCode> {
+    use zoo::imitation::offpolicy::{OffPolicyConfig, train_offpolicy};
+    type Prepared = (&'static dyn envs::Task, Demonstrations, OffPolicyConfig, u64, (PathBuf, Option<usize>));
+    let prepared = (|| -> Result<Prepared> {
+        for (given, flag) in [
+            (args.likelihood.is_some(), "--likelihood"),
+            (args.norm_floor.is_some(), "--norm-floor"),
+            (args.true_reward, "--true-reward"),
+            (args.protocol.is_some(), "--protocol"),
+            (args.batch.is_some(), "--batch"),
+        ] {
+            if given {
+                bail!(
+                    "{flag} applies to the on-policy algorithms; {} takes its settings from the [{}] preset",
+                    algo.name(),
+                    algo.name()
+                );
+            }
+        }
+        let steps = args.steps.or(args.iters.map(|n| n * 1000));
+        let recorded = if dir.resuming {
+            let last = zoo::run::last_path(&dir.path);
+            let ckpt = Checkpoint::load(&last)?;
+            let meta = |k: &str| ckpt.meta(k).with_context(|| format!("{} has no {k}", last.display()));
+            let config: OffPolicyConfig = serde_json::from_str(meta("config")?)?;
+            let (env, seed): (String, u64) = (meta("env")?.into(), meta("seed")?.parse()?);
+            let mut contradictions = Vec::new();
+            if let Some(e) = &args.env
+                && envs::task_by_name(e)?.spec().id != env
+            {
+                contradictions.push(("--env", e.clone(), env.clone()));
+            }
+            if let Some(a) = args.algo
+                && a != config.algo
+            {
+                contradictions.push(("--algo", a.name().into(), config.algo.name().into()));
+            }
+            if let Some(s) = args.seed
+                && s != seed
+            {
+                contradictions.push(("--seed", s.to_string(), seed.to_string()));
+            }
+            if let Some(k) = args.particles
+                && k != config.disc.particles
+            {
+                contradictions.push(("--particles", k.to_string(), config.disc.particles.to_string()));
+            }
+            if let Some((flag, given, run)) = contradictions.first() {
+                bail!(
+                    "{flag} {given} contradicts the run in {}, which is {run}; a resumed run keeps its own settings: \
+                     drop {flag}, or start a new run (another --out, or --overwrite to delete this one)",
+                    dir.path.display()
+                );
+            }
+            if let Some(s) = steps {
+                let at: usize = meta("env_steps")?.parse()?;
+                anyhow::ensure!(s >= at, "{} is at {at} env steps; it cannot be shortened to {s}", last.display());
+            }
+            let demos = ckpt.meta("demos").map(PathBuf::from);
+            let trajectories = ckpt.meta("demos_trajectories").and_then(|n| n.parse().ok());
+            Some((env, seed, config, demos, trajectories))
+        } else {
+            None
+        };
+        let env =
+            recorded.as_ref().map_or_else(|| args.env.clone().unwrap_or_else(|| "hopper".into()), |r| r.0.clone());
+        let task = envs::task_by_name(&env)?;
+        let spec = task.spec();
+        let demos_path = args
+            .demos
+            .clone()
+            .or_else(|| recorded.as_ref().and_then(|r| r.3.clone()))
+            .unwrap_or_else(|| shipped_demos(spec.name));
+        let trajectories = args.episodes.or(recorded.as_ref().and_then(|r| r.4));
+        let mut demos = zoo::imitation::recipe::load_or_rebuild(&demos_path, spec.id)
+            .context("loading demonstrations (record some with `zoo demos`, or pass --demos)")?;
+        if let Some(n) = trajectories {
+            demos = demos.first_trajectories(n)?;
+        }
+        let mut config = match &recorded {
+            Some(r) => r.2.clone(),
+            None => zoo::preset::preset(spec.id).offpolicy_config(algo),
+        };
+        if let Some(k) = args.particles {
+            anyhow::ensure!(k >= 1, "--particles must be at least 1");
+            config.disc.particles = k;
+        }
+        if let Some(s) = steps {
+            config.total_steps = s;
+        }
+        let seed = recorded.as_ref().map_or(args.seed.unwrap_or(0), |r| r.1);
+        Ok((task, demos, config, seed, (demos_path, trajectories)))
+    })();
+    let (task, demos, config, seed, source) = match prepared {
+        Ok(p) => p,
+        Err(e) => {
+            dir.abandon();
+            return Err(e);
+        }
+    };
+    let last = train_offpolicy(dir, task, Some(&demos), config, seed, Some(source), true, None)?;
     println!("{} on {}: {}", algo.name(), task.spec().id, last.display());
     Ok(ExitCode::SUCCESS)
 }

@@ -155,6 +155,8 @@ pub struct OffPolicyTrainer {
     low: Vec<f64>,
     high: Vec<f64>,
     demos_sha256: Option<String>,
+    /// Where the demonstrations came from (recorded in checkpoints, so that a resume finds them).
+    pub demos_source: Option<(PathBuf, Option<usize>)>,
 }
 
 /// The replay buffer's file in a run folder.
@@ -212,6 +214,7 @@ impl OffPolicyTrainer {
             low,
             high,
             demos_sha256,
+            demos_source: None,
             config,
         })
     }
@@ -369,6 +372,12 @@ impl OffPolicyTrainer {
         if let Some(sha) = &self.demos_sha256 {
             ckpt.set_meta("demos_sha256", sha);
         }
+        if let Some((path, trajectories)) = &self.demos_source {
+            ckpt.set_meta("demos", path.display());
+            if let Some(n) = trajectories {
+                ckpt.set_meta("demos_trajectories", n);
+            }
+        }
         Ok(ckpt)
     }
 
@@ -423,6 +432,9 @@ impl OffPolicyTrainer {
         t.iteration = meta("iteration")?.parse()?;
         t.env_steps = meta("env_steps")?.parse()?;
         t.wall_s = meta("wall_s")?.parse()?;
+        t.demos_source = ckpt
+            .meta("demos")
+            .map(|d| (PathBuf::from(d), ckpt.meta("demos_trajectories").and_then(|n| n.parse().ok())));
         let pushed: u64 = meta("replay_pushed")?.parse()?;
         t.buffer = ReplayBuffer::resume(width, spec.act_dim, t.config.sac.buffer, replay, pushed)?;
         Ok(t)
@@ -546,22 +558,28 @@ impl Training for OffPolicyTrainer {
 }
 
 /// Runs (or resumes) an off-policy training in `dir`: `metrics.csv`, checkpoints and the
-/// replay buffer's file.
+/// replay buffer's file. A resumed run keeps its checkpoint's config, but for `total_steps`,
+/// which `config` may lengthen.
+#[allow(clippy::too_many_arguments)]
 pub fn train_offpolicy(
     dir: RunDir,
     task: &'static dyn Task,
     demos: Option<&Demonstrations>,
     config: OffPolicyConfig,
     seed: u64,
+    demos_source: Option<(PathBuf, Option<usize>)>,
     progress: bool,
     stop_after: Option<usize>,
 ) -> Result<PathBuf> {
     let last = last_path(&dir.path);
     let replay = replay_path(&dir.path);
     let built = if dir.resuming {
-        Checkpoint::load(&last)
-            .map_err(anyhow::Error::from)
-            .and_then(|ckpt| OffPolicyTrainer::resume(&ckpt, &last.display().to_string(), demos, &replay))
+        let total = config.total_steps;
+        Checkpoint::load(&last).map_err(anyhow::Error::from).and_then(|ckpt| {
+            let mut t = OffPolicyTrainer::resume(&ckpt, &last.display().to_string(), demos, &replay)?;
+            t.config.total_steps = total.max(t.env_steps);
+            Ok(t)
+        })
     } else {
         OffPolicyTrainer::new(task, demos, config, seed, Some(&replay))
     };
@@ -572,6 +590,104 @@ pub fn train_offpolicy(
             return Err(e);
         }
     };
+    if demos_source.is_some() {
+        trainer.demos_source = demos_source;
+    }
     drive(&mut trainer, &dir, progress, stop_after)?;
     Ok(last)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A small config: random actions throughout (learning never starts), so each step is one
+    /// transition of the env's own dynamics.
+    fn random_walk(task: &str, absorbing: bool, true_reward: bool) -> OffPolicyTrainer {
+        let task = crate::envs::task_by_name(task).unwrap();
+        let mut config = crate::preset::preset(task.spec().id).offpolicy_config(Algo::GailSac);
+        config.sac.learning_starts = usize::MAX;
+        config.sac.buffer = 5000;
+        config.absorbing = absorbing;
+        config.true_reward = true_reward;
+        let demos = Demonstrations::load(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join(format!("checkpoints/experts/{}-demos.safetensors", task.spec().name)),
+        )
+        .unwrap();
+        OffPolicyTrainer::new(task, (!true_reward).then_some(&demos), config, 3, None).unwrap()
+    }
+
+    fn records(t: &OffPolicyTrainer) -> Vec<crate::rl::replay::Drawn> {
+        t.buffer.held()
+    }
+
+    /// A fall leads to the absorbing state, which loops to itself; neither stops bootstrapping.
+    /// Without absorbing states (the true-reward learner) the fall is a terminal transition to
+    /// the last observation.
+    #[test]
+    fn a_termination_leads_to_an_absorbing_state_that_loops() {
+        let mut t = random_walk("hopper", true, false);
+        let mut stats = OffPolicyStats::default();
+        let mut ended = None;
+        for step in 0..200 {
+            if t.step(&mut stats).unwrap().is_some() {
+                ended = Some(step + 1);
+                break;
+            }
+        }
+        let steps = ended.expect("random actions make Hopper fall within 200 steps");
+        // One transition a step, and one more for the absorbing state's loop.
+        assert_eq!(t.buffer.pushed(), steps as u64 + 1);
+        let rows = records(&t);
+        let od = t.task.spec().obs_dim;
+        let absorbing: Vec<f32> = absorbing_state(od).iter().map(|&v| v as f32).collect();
+        let into: Vec<_> = rows.iter().filter(|r| r.next_obs == absorbing && r.obs != absorbing).collect();
+        let looped: Vec<_> = rows.iter().filter(|r| r.obs == absorbing).collect();
+        assert_eq!((into.len(), looped.len()), (1, 1));
+        assert_eq!(into[0].terminal, [0.0]);
+        assert_eq!(
+            (looped[0].next_obs.clone(), looped[0].terminal.clone(), looped[0].actions.clone()),
+            (absorbing.clone(), vec![0.0], vec![0.0; 3])
+        );
+        // Every other observation carries indicator 0.
+        assert!(rows.iter().filter(|r| r.obs != absorbing).all(|r| r.obs[od] == 0.0));
+
+        let mut plain = random_walk("hopper", false, true);
+        for _ in 0..steps {
+            plain.step(&mut stats).unwrap();
+        }
+        assert_eq!(plain.buffer.pushed(), steps as u64);
+        let rows = records(&plain);
+        assert_eq!(rows.iter().filter(|r| r.terminal == [1.0]).count(), 1, "the fall stops bootstrapping");
+    }
+
+    /// A time limit is not a termination: the truncated step bootstraps from the observation it
+    /// stopped at, with no absorbing state.
+    #[test]
+    fn a_truncation_bootstraps_from_its_last_observation() {
+        // HalfCheetah never terminates: its episodes end at the 1000-step limit.
+        let mut t = random_walk("halfcheetah", true, false);
+        let mut stats = OffPolicyStats::default();
+        let mut last_obs = Vec::new();
+        for step in 0..1000 {
+            let before = t.env.obs().to_vec();
+            let ended = t.step(&mut stats).unwrap();
+            if step < 999 {
+                assert!(ended.is_none());
+            } else {
+                assert!(ended.is_some(), "the 1000th step truncates the episode");
+                last_obs = before;
+            }
+        }
+        assert_eq!(t.buffer.pushed(), 1000, "no absorbing transitions");
+        let rows = records(&t);
+        let od = t.task.spec().obs_dim;
+        assert!(rows.iter().all(|r| r.terminal == [0.0] && r.next_obs[od] == 0.0 && r.obs[od] == 0.0));
+        let last: Vec<f32> = augment(&last_obs, true).iter().map(|&v| v as f32).collect();
+        let truncated = rows.iter().find(|r| r.obs == last).expect("the last step was stored");
+        assert_ne!(truncated.next_obs, truncated.obs);
+        // The env reset after it: the next step starts a new episode.
+        assert_eq!(t.env.elapsed_steps(), 0);
+    }
 }

@@ -182,6 +182,26 @@ impl ReplayBuffer {
         d
     }
 
+    /// The transitions held, oldest first.
+    pub fn held(&self) -> Vec<Drawn> {
+        let (w, a, rl) = (self.obs_width, self.act_dim, self.record_len());
+        let first = self.pushed - self.len() as u64;
+        (first..self.pushed)
+            .map(|i| {
+                let slot = (i % self.capacity as u64) as usize;
+                let rec = &self.data[slot * rl..(slot + 1) * rl];
+                Drawn {
+                    obs: rec[..w].to_vec(),
+                    actions: rec[w..w + a].to_vec(),
+                    rewards: vec![rec[w + a]],
+                    next_obs: rec[w + a + 1..2 * w + a + 1].to_vec(),
+                    terminal: vec![rec[2 * w + a + 1]],
+                    rows: 1,
+                }
+            })
+            .collect()
+    }
+
     pub fn path(&self) -> Option<&Path> {
         self.file.as_ref().map(|(p, _)| p.as_path())
     }

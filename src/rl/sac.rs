@@ -488,3 +488,148 @@ impl crate::eval::Actor for SquashedActor {
         Ok(to_env(&squashed, &self.low, &self.high))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use rand::SeedableRng;
+
+    use super::*;
+
+    /// A tiny learner: 2-d observations, 1-d actions, one hidden layer of 3.
+    fn tiny() -> Sac {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let config = SacConfig { hidden: vec![3], batch: 4, initial_alpha: 0.3, ..SacConfig::default() };
+        Sac::new(2, 1, config, &mut rng).unwrap()
+    }
+
+    /// A ReLU MLP's output from its parameters, in f64.
+    fn forward(net: &Mlp, x: &[f64]) -> Vec<f64> {
+        let mut h = x.to_vec();
+        for (i, l) in net.layers.iter().enumerate() {
+            let (w, b) = (to_f64(l.weight.as_tensor()).unwrap(), to_f64(l.bias.as_tensor()).unwrap());
+            let inputs = h.len();
+            h = (0..b.len()).map(|o| b[o] + (0..inputs).map(|j| w[o * inputs + j] * h[j]).sum::<f64>()).collect();
+            if i + 1 < net.layers.len() {
+                h.iter_mut().for_each(|v| *v = v.max(0.0));
+            }
+        }
+        h
+    }
+
+    /// log N(u; μ, σ) − log(1 − tanh²(u)), written out.
+    fn log_prob(u: f64, mean: f64, log_std: f64) -> f64 {
+        let z = (u - mean) / log_std.exp();
+        -0.5 * z * z - log_std - 0.5 * (2.0 * std::f64::consts::PI).ln() - (1.0 - u.tanh().powi(2)).ln()
+    }
+
+    fn batch() -> (SacBatch, Vec<[f64; 2]>, Vec<f64>, Vec<f64>, Vec<[f64; 2]>, Vec<f64>) {
+        let obs = vec![[0.3, -1.2], [1.5, 0.2], [-0.7, 0.9], [0.0, 0.4]];
+        let actions = vec![0.5, -0.25, 0.9, -0.8];
+        let rewards = vec![1.0, -0.5, 0.25, 2.0];
+        let next = vec![[0.1, 0.1], [-1.0, 0.5], [0.6, -0.3], [2.0, 1.0]];
+        let discounts = vec![0.99, 0.99, 0.0, 0.99];
+        let f = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+        let b = SacBatch::new(&f(&obs.concat()), &f(&actions), &f(&rewards), &f(&next.concat()), &f(&discounts), 4)
+            .unwrap();
+        (b, obs, actions, rewards, next, discounts)
+    }
+
+    /// The critics' target and loss, the actor's loss and the temperature's gradient against
+    /// SAC's closed forms, computed here from the nets' parameters in f64.
+    #[test]
+    fn sac_losses_and_temperature_match_their_closed_forms() {
+        let sac = tiny();
+        let (batch, obs, actions, rewards, next, discounts) = batch();
+        let eps_next = [0.4f32, -1.3, 0.05, 2.2];
+        let eps = [-0.6f32, 0.8, 1.7, -0.1];
+        let noise = |e: &[f32]| Tensor::from_slice(e, (4, 1), &DEVICE).unwrap();
+        let alpha = sac.alpha();
+        let squash = |o: &[f64], e: f32| {
+            let out = forward(&sac.actor.net, o);
+            let log_std = out[1].clamp(LOG_STD_MIN, LOG_STD_MAX);
+            let u = out[0] + log_std.exp() * f64::from(e);
+            (u.tanh(), log_prob(u, out[0], log_std))
+        };
+        let q = |nets: &[Mlp; 2], o: &[f64], a: f64| -> [f64; 2] {
+            let x = [o[0], o[1], a];
+            [forward(&nets[0], &x)[0], forward(&nets[1], &x)[0]]
+        };
+        let mut y = Vec::new();
+        let (mut critic, mut actor, mut sum_log_prob) = (0.0, 0.0, 0.0);
+        for i in 0..4 {
+            let (a_next, lp_next) = squash(&next[i], eps_next[i]);
+            let [t1, t2] = q(&sac.critic.target, &next[i], a_next);
+            y.push(rewards[i] + discounts[i] * (t1.min(t2) - alpha * lp_next));
+            let [q1, q2] = q(&sac.critic.q, &obs[i], actions[i]);
+            critic += 0.5 * ((q1 - y[i]).powi(2) + (q2 - y[i]).powi(2)) / 4.0;
+            let (a, lp) = squash(&obs[i], eps[i]);
+            let [p1, p2] = q(&sac.critic.q, &obs[i], a);
+            actor += (alpha * lp - p1.min(p2)) / 4.0;
+            sum_log_prob += lp;
+        }
+        let target = sac.critic_target(&batch, &noise(&eps_next)).unwrap();
+        for (got, want) in to_f64(&target).unwrap().iter().zip(&y) {
+            assert!((got - want).abs() < 1e-5 * want.abs().max(1.0), "target {got} vs {want}");
+        }
+        let got = scalar(&sac.critic_loss(&batch, &target).unwrap()).unwrap();
+        assert!((got - critic).abs() < 1e-5 * critic.max(1.0), "critic loss {got} vs {critic}");
+        let (loss, lp) = sac.actor_loss(&batch.obs, &noise(&eps)).unwrap();
+        let got = scalar(&loss).unwrap();
+        assert!((got - actor).abs() < 1e-5 * actor.abs().max(1.0), "actor loss {got} vs {actor}");
+        // d/d log α of −log α · (log π + H̄), averaged: −(mean log π + H̄), with H̄ = −|A| = −1.
+        let want = -(sum_log_prob / 4.0 - 1.0);
+        let got = sac.alpha_gradient(&to_f64(&lp).unwrap());
+        assert!((got - want).abs() < 1e-5 * want.abs().max(1.0), "alpha gradient {got} vs {want}");
+    }
+
+    /// One update: α moves by Adam's first step, lr against its gradient's sign, and each target
+    /// parameter becomes (1 − τ) of itself plus τ of its critic's (updated) parameter.
+    #[test]
+    fn an_update_steps_the_temperature_and_polyak_averages_the_targets() {
+        let mut sac = tiny();
+        let (batch, ..) = batch();
+        let before = sac.log_alpha;
+        let targets_before: Vec<f64> = sac.critic.target.iter().flat_map(|m| flat(m)).collect();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        sac.update(&batch, &mut rng).unwrap();
+        let moved = sac.log_alpha - before;
+        assert!((moved.abs() - sac.config.alpha_lr).abs() < 1e-9, "log α moved by {moved}");
+        let (tau, critics): (f64, Vec<f64>) = (sac.config.tau, sac.critic.q.iter().flat_map(|m| flat(m)).collect());
+        let targets: Vec<f64> = sac.critic.target.iter().flat_map(|m| flat(m)).collect();
+        for ((t, t0), q) in targets.iter().zip(&targets_before).zip(&critics) {
+            let want = (1.0 - tau) * t0 + tau * q;
+            assert!((t - want).abs() < 1e-6, "target {t} vs {want}");
+        }
+    }
+
+    fn flat(m: &Mlp) -> Vec<f64> {
+        Params::new(m.named_vars()).flatten().unwrap()
+    }
+
+    /// The squashed log-density's correction, −Σ log(1 − tanh²(u)), against central differences
+    /// of tanh (the log of the Jacobian of a = tanh(u)), and against the closed form where tanh
+    /// rounds to ±1 and the naive log(1 − tanh²) would be −∞.
+    #[test]
+    fn the_tanh_correction_of_the_log_density_matches_finite_differences() {
+        let t = |v: &[f64]| Tensor::from_slice(v, (1, v.len()), &DEVICE).unwrap();
+        let (mean, log_std) = ([0.2, -0.4, 1.0], [-0.3, 0.1, 0.5]);
+        for u in [[-2.5, 0.0, 1.3], [0.7, -6.0, 4.0], [3.0, 2.0, -1.0]] {
+            let got = to_f64(&squashed_log_prob(&t(&u), &t(&mean), &t(&log_std)).unwrap()).unwrap()[0];
+            let h = 1e-5;
+            let want: f64 = (0..3)
+                .map(|j| {
+                    let z = (u[j] - mean[j]) / f64::exp(log_std[j]);
+                    let gaussian = -0.5 * z * z - log_std[j] - 0.5 * (2.0 * std::f64::consts::PI).ln();
+                    let dtanh = ((u[j] + h).tanh() - (u[j] - h).tanh()) / (2.0 * h);
+                    gaussian - dtanh.ln()
+                })
+                .sum();
+            assert!((got - want).abs() < 1e-6, "u {u:?}: {got} vs {want}");
+        }
+        // At u = 30, 1 − tanh²(u) rounds to 0; log(sech²u) = log 4 − 2u − 2 log(1 + e^{−2u}).
+        let u = 30.0;
+        let got = to_f64(&squashed_log_prob(&t(&[u]), &t(&[0.0]), &t(&[0.0])).unwrap()).unwrap()[0];
+        let want = -0.5 * u * u - 0.5 * (2.0 * std::f64::consts::PI).ln() - (4f64.ln() - 2.0 * u);
+        assert!(got.is_finite() && (got - want).abs() < 1e-9, "{got} vs {want}");
+    }
+}
