@@ -522,7 +522,10 @@ mod tests {
         -0.5 * z * z - log_std - 0.5 * (2.0 * std::f64::consts::PI).ln() - (1.0 - u.tanh().powi(2)).ln()
     }
 
-    fn batch() -> (SacBatch, Vec<[f64; 2]>, Vec<f64>, Vec<f64>, Vec<[f64; 2]>, Vec<f64>) {
+    /// A minibatch, with its observations, actions, rewards, next observations and discounts.
+    type Fixture = (SacBatch, Vec<[f64; 2]>, Vec<f64>, Vec<f64>, Vec<[f64; 2]>, Vec<f64>);
+
+    fn batch() -> Fixture {
         let obs = vec![[0.3, -1.2], [1.5, 0.2], [-0.7, 0.9], [0.0, 0.4]];
         let actions = vec![0.5, -0.25, 0.9, -0.8];
         let rewards = vec![1.0, -0.5, 0.25, 2.0];
@@ -589,13 +592,13 @@ mod tests {
         let mut sac = tiny();
         let (batch, ..) = batch();
         let before = sac.log_alpha;
-        let targets_before: Vec<f64> = sac.critic.target.iter().flat_map(|m| flat(m)).collect();
+        let targets_before: Vec<f64> = sac.critic.target.iter().flat_map(flat).collect();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
         sac.update(&batch, &mut rng).unwrap();
         let moved = sac.log_alpha - before;
         assert!((moved.abs() - sac.config.alpha_lr).abs() < 1e-9, "log α moved by {moved}");
-        let (tau, critics): (f64, Vec<f64>) = (sac.config.tau, sac.critic.q.iter().flat_map(|m| flat(m)).collect());
-        let targets: Vec<f64> = sac.critic.target.iter().flat_map(|m| flat(m)).collect();
+        let (tau, critics): (f64, Vec<f64>) = (sac.config.tau, sac.critic.q.iter().flat_map(flat).collect());
+        let targets: Vec<f64> = sac.critic.target.iter().flat_map(flat).collect();
         for ((t, t0), q) in targets.iter().zip(&targets_before).zip(&critics) {
             let want = (1.0 - tau) * t0 + tau * q;
             assert!((t - want).abs() < 1e-6, "target {t} vs {want}");
