@@ -38,6 +38,61 @@ impl PolicyActor {
     }
 }
 
+/// The policy a checkpoint holds: an on-policy Gaussian, or an off-policy squashed Gaussian.
+pub enum CheckpointPolicy {
+    /// TRPO's: the mean action (or a sample), clipped by the env.
+    Gaussian(PolicyActor),
+    /// SAC's: tanh of the mean (or of a sample) on the env's bounds.
+    Squashed(crate::rl::sac::SquashedActor),
+}
+
+impl CheckpointPolicy {
+    /// The task and policy of a checkpoint (an expert's or an imitator's, on- or off-policy).
+    pub fn from_checkpoint(
+        checkpoint: &crate::checkpoint::Checkpoint,
+        shown: &str,
+    ) -> anyhow::Result<(&'static dyn crate::envs::Task, Self)> {
+        if checkpoint.meta("sac").is_none() {
+            let (task, actor) = PolicyActor::from_checkpoint(checkpoint, shown)?;
+            return Ok((task, Self::Gaussian(actor)));
+        }
+        let env = checkpoint.meta("env").ok_or_else(|| anyhow::anyhow!("{shown}: no env in its metadata"))?;
+        let task = crate::envs::task_by_name(env)?;
+        let absorbing = absorbing_of(checkpoint);
+        let spec = task.spec();
+        let sac = crate::rl::sac::Sac::read_from(
+            checkpoint,
+            spec.obs_dim + usize::from(absorbing),
+            spec.act_dim,
+            shown,
+            false,
+        )?;
+        let env_model = MujocoEnv::new(task)?;
+        let actor =
+            crate::rl::sac::SquashedActor::from_sac(&sac, env_model.action_low(), env_model.action_high(), absorbing)?;
+        Ok((task, Self::Squashed(actor)))
+    }
+}
+
+/// Whether an off-policy checkpoint's learner used absorbing states (its observations then
+/// carry an indicator, 0 at every real state).
+pub fn absorbing_of(checkpoint: &crate::checkpoint::Checkpoint) -> bool {
+    checkpoint
+        .meta("config")
+        .and_then(|c| serde_json::from_str::<serde_json::Value>(c).ok())
+        .and_then(|c| c["absorbing"].as_bool())
+        .unwrap_or(false)
+}
+
+impl Actor for CheckpointPolicy {
+    fn act(&self, obs: &[f64], noise: Option<&mut ChaCha8Rng>) -> Result<Vec<f64>, String> {
+        match self {
+            Self::Gaussian(a) => a.act(obs, noise),
+            Self::Squashed(a) => a.act(obs, noise),
+        }
+    }
+}
+
 impl Actor for PolicyActor {
     fn act(&self, obs: &[f64], noise: Option<&mut ChaCha8Rng>) -> Result<Vec<f64>, String> {
         let (mean, log_std) = self.policy.dist(&self.norm.normalize(obs));

@@ -199,7 +199,7 @@ impl Preset {
         let a = match algo {
             Algo::Bgail => &self.bgail,
             Algo::Gail => &self.gail,
-            Algo::GailVanilla | Algo::Bc | Algo::BgailSac | Algo::GailSac => &self.gail_vanilla,
+            Algo::GailVanilla | Algo::Bc | Algo::BgailSac | Algo::GailSac | Algo::ExpertSac => &self.gail_vanilla,
         };
         let i = &self.imitation;
         ImitationConfig {
@@ -290,7 +290,12 @@ impl Preset {
     /// SAC on the env's reward (`zoo expert --algo sac`): `gail-sac`'s generator, with no
     /// particles and no absorbing states (a termination stops bootstrapping).
     pub fn sac_expert_config(&self) -> OffPolicyConfig {
-        OffPolicyConfig { true_reward: true, absorbing: false, ..self.offpolicy_config(Algo::GailSac) }
+        OffPolicyConfig {
+            algo: Algo::ExpertSac,
+            true_reward: true,
+            absorbing: false,
+            ..self.offpolicy_config(Algo::GailSac)
+        }
     }
 
     /// `algo`'s configuration under `protocol`: Table 1 sets the pairs per iteration, the length

@@ -166,6 +166,11 @@ impl Discriminator {
         self.nets.k
     }
 
+    /// (observation width, action width) of the pairs the particles read.
+    pub fn input_dims(&self) -> (usize, usize) {
+        (self.obs_dim, self.act_dim)
+    }
+
     /// Normalised [s, a] rows as a tensor.
     fn inputs(&self, obs: &[f64], actions: &[f64]) -> Result<Tensor> {
         let n = obs.len() / self.obs_dim;

@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use super::demos::Demonstrations;
 use crate::checkpoint::{Checkpoint, unique_suffix};
-use crate::eval::PolicyActor;
+use crate::eval::CheckpointPolicy;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -62,7 +62,7 @@ impl Recipe {
         let shown = self.checkpoint.display().to_string();
         let (task, actor) = Checkpoint::load(&self.checkpoint)
             .map_err(anyhow::Error::from)
-            .and_then(|ckpt| PolicyActor::from_checkpoint(&ckpt, &shown))
+            .and_then(|ckpt| CheckpointPolicy::from_checkpoint(&ckpt, &shown))
             .with_context(|| format!("loading the expert {shown} the recipe names"))?;
         let demos =
             Demonstrations::record(task, &actor, self.episodes, self.seed, self.stochastic, self.complete_only)?;

@@ -53,6 +53,9 @@ pub enum Algo {
     BgailSac,
     /// Off-policy GAIL (DAC-like): the same with K = 1.
     GailSac,
+    /// SAC on the env's reward (`zoo expert --algo sac`), which the off-policy loop also runs.
+    #[value(skip)]
+    ExpertSac,
 }
 
 impl Algo {
@@ -64,12 +67,13 @@ impl Algo {
             Algo::Bc => "bc",
             Algo::BgailSac => "bgail-sac",
             Algo::GailSac => "gail-sac",
+            Algo::ExpertSac => "expert-sac",
         }
     }
 
     /// Whether the generator is SAC, trained off-policy from a replay buffer.
     pub fn is_off_policy(self) -> bool {
-        matches!(self, Algo::BgailSac | Algo::GailSac)
+        matches!(self, Algo::BgailSac | Algo::GailSac | Algo::ExpertSac)
     }
 }
 

@@ -139,6 +139,29 @@ impl Mlp {
     }
 }
 
+impl Mlp {
+    /// The forward pass with the parameters held fixed: no gradient reaches them (gradients
+    /// still flow to `x`). The same values as [`Module::forward`], without the graph that
+    /// backpropagation into the parameters needs.
+    pub fn forward_frozen(&self, x: &Tensor) -> Result<Tensor> {
+        self.forward_with(x, |v| v.as_tensor().detach())
+    }
+
+    fn forward_with(&self, x: &Tensor, param: impl Fn(&Var) -> Tensor) -> Result<Tensor> {
+        let mut h = x.clone();
+        for (i, layer) in self.layers.iter().enumerate() {
+            h = add_bias(&h.matmul(&param(&layer.weight).t()?)?, &param(&layer.bias).unsqueeze(0)?)?;
+            if i + 1 < self.layers.len() {
+                h = match self.activation {
+                    Activation::Tanh => super::tanh::tanh(&h)?,
+                    Activation::Relu => h.relu()?,
+                };
+            }
+        }
+        Ok(h)
+    }
+}
+
 impl Module for Mlp {
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let mut h = x.clone();

@@ -117,7 +117,18 @@ impl SquashedGaussian {
     /// ã = tanh(μ + σ ε) for the given standard-normal noise `[B, act_dim]`, differentiable in
     /// the actor's parameters.
     pub fn sample(&self, obs: &Tensor, noise: &Tensor) -> Result<Sampled> {
-        let (mean, log_std) = self.gaussian(obs)?;
+        Self::squash(self.gaussian(obs)?, noise)
+    }
+
+    /// The same sample with the actor held fixed (no graph into its parameters).
+    pub fn sample_frozen(&self, obs: &Tensor, noise: &Tensor) -> Result<Sampled> {
+        let out = self.net.forward_frozen(obs)?;
+        let mean = out.narrow(D::Minus1, 0, self.act_dim)?;
+        let log_std = out.narrow(D::Minus1, self.act_dim, self.act_dim)?.clamp(LOG_STD_MIN, LOG_STD_MAX)?;
+        Self::squash((mean, log_std), noise)
+    }
+
+    fn squash((mean, log_std): (Tensor, Tensor), noise: &Tensor) -> Result<Sampled> {
         let u = (&mean + (log_std.exp()? * noise)?)?;
         Ok(Sampled { actions: u.tanh()?, log_prob: squashed_log_prob(&u, &mean, &log_std)? })
     }
@@ -147,6 +158,12 @@ impl TwinCritic {
     fn values(nets: &[Mlp; 2], obs: &Tensor, actions: &Tensor) -> Result<[Tensor; 2]> {
         let x = Tensor::cat(&[obs, actions], D::Minus1)?;
         Ok([nets[0].forward(&x)?.squeeze(D::Minus1)?, nets[1].forward(&x)?.squeeze(D::Minus1)?])
+    }
+
+    /// The same values with the nets' parameters held fixed (gradients reach only the inputs).
+    fn values_frozen(nets: &[Mlp; 2], obs: &Tensor, actions: &Tensor) -> Result<[Tensor; 2]> {
+        let x = Tensor::cat(&[obs, actions], D::Minus1)?;
+        Ok([nets[0].forward_frozen(&x)?.squeeze(D::Minus1)?, nets[1].forward_frozen(&x)?.squeeze(D::Minus1)?])
     }
 
     /// Q̄ ← (1 − τ) Q̄ + τ Q.
@@ -284,24 +301,26 @@ impl Sac {
     /// The soft Bellman target y = r + γ_t (min_i Q̄_i(s', a') − α log π(a'|s')), a' ~ π(s'),
     /// outside the graph.
     pub fn critic_target(&self, batch: &SacBatch, noise: &Tensor) -> Result<Tensor> {
-        let next = self.actor.sample(&batch.next_obs, noise)?;
-        let [q1, q2] = TwinCritic::values(&self.critic.target, &batch.next_obs, &next.actions)?;
+        let next = self.actor.sample_frozen(&batch.next_obs, noise)?;
+        let [q1, q2] = TwinCritic::values_frozen(&self.critic.target, &batch.next_obs, &next.actions)?;
         let soft = (q1.minimum(&q2)? - (next.log_prob * self.alpha())?)?;
         Ok((&batch.rewards + (&batch.discounts * soft)?)?.detach())
     }
 
-    /// ½ Σ_i mean (Q_i(s, a) − y)².
-    pub fn critic_loss(&self, batch: &SacBatch, target: &Tensor) -> Result<Tensor> {
+    /// ½ Σ_i mean (Q_i(s, a) − y)², and mean Q_1(s, a).
+    pub fn critic_loss(&self, batch: &SacBatch, target: &Tensor) -> Result<(Tensor, f64)> {
         let [q1, q2] = TwinCritic::values(&self.critic.q, &batch.obs, &batch.actions)?;
+        let mean_q = scalar(&q1.mean_all()?)?;
         let l1 = (q1 - target)?.sqr()?.mean_all()?;
         let l2 = (q2 - target)?.sqr()?.mean_all()?;
-        (l1 + l2)? * 0.5
+        Ok((((l1 + l2)? * 0.5)?, mean_q))
     }
 
     /// mean(α log π(ã|s) − min_i Q_i(s, ã)), and the log-densities (for the temperature).
     pub fn actor_loss(&self, obs: &Tensor, noise: &Tensor) -> Result<(Tensor, Tensor)> {
         let sampled = self.actor.sample(obs, noise)?;
-        let [q1, q2] = TwinCritic::values(&self.critic.q, obs, &sampled.actions)?;
+        // The critics are held fixed: the actor's step needs only the gradient through them.
+        let [q1, q2] = TwinCritic::values_frozen(&self.critic.q, obs, &sampled.actions)?;
         let loss = ((&sampled.log_prob * self.alpha())? - q1.minimum(&q2)?)?.mean_all()?;
         Ok((loss, sampled.log_prob))
     }
@@ -319,7 +338,7 @@ impl Sac {
         let noise = normal_noise(rows, act_dim, rng)?;
 
         let target = self.critic_target(batch, &next_noise)?;
-        let critic_loss = self.critic_loss(batch, &target)?;
+        let (critic_loss, mean_q) = self.critic_loss(batch, &target)?;
         let critic_params = Self::critic_params(&self.critic);
         descend(&critic_params, &mut self.critic_adam, &critic_loss)?;
 
@@ -333,13 +352,12 @@ impl Sac {
         self.log_alpha = log_alpha[0];
 
         self.critic.polyak(self.config.tau)?;
-        let [q1, _] = TwinCritic::values(&self.critic.q, &batch.obs, &batch.actions)?;
         Ok(SacStats {
             critic_loss: scalar(&critic_loss)?,
             actor_loss: scalar(&actor_loss)?,
             alpha: self.alpha(),
             entropy: -log_prob.iter().sum::<f64>() / rows as f64,
-            mean_q: scalar(&q1.mean_all()?)?,
+            mean_q,
         })
     }
 
@@ -574,7 +592,7 @@ mod tests {
         for (got, want) in to_f64(&target).unwrap().iter().zip(&y) {
             assert!((got - want).abs() < 1e-5 * want.abs().max(1.0), "target {got} vs {want}");
         }
-        let got = scalar(&sac.critic_loss(&batch, &target).unwrap()).unwrap();
+        let got = scalar(&sac.critic_loss(&batch, &target).unwrap().0).unwrap();
         assert!((got - critic).abs() < 1e-5 * critic.max(1.0), "critic loss {got} vs {critic}");
         let (loss, lp) = sac.actor_loss(&batch.obs, &noise(&eps)).unwrap();
         let got = scalar(&loss).unwrap();

@@ -13,16 +13,15 @@ use serde::Serialize;
 
 use crate::checkpoint::Checkpoint;
 use crate::envs::TaskSpec;
-use crate::eval::PolicyActor;
-use crate::imitation::discriminator::Discriminator;
-use crate::model::LoadedModel;
+use crate::eval::CheckpointPolicy;
+use crate::model::{LoadedModel, Particles};
 
 /// One servable checkpoint: its policy and, for GAIL/BGAIL checkpoints, its particles.
 pub struct ServedModel {
     pub info: ModelInfo,
     pub spec: &'static TaskSpec,
-    pub actor: PolicyActor,
-    pub disc: Option<Discriminator>,
+    pub actor: CheckpointPolicy,
+    pub disc: Option<Particles>,
     pub action_low: Vec<f64>,
     pub action_high: Vec<f64>,
     stamp: (SystemTime, u64),
