@@ -1,0 +1,126 @@
+//! The off-policy loop (SAC on the particles' predictive reward): a run killed after a
+//! checkpoint, with transitions and rows written past it, resumes bit-identical to one never
+//! stopped, its replay buffer included; and SAC on Hopper's true reward learns in a short run.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use zoo::envs::task_by_name;
+use zoo::imitation::Demonstrations;
+use zoo::imitation::offpolicy::{OffPolicyConfig, replay_path, train_offpolicy};
+use zoo::imitation::trainer::Algo;
+use zoo::run::RunDir;
+
+fn demos() -> Demonstrations {
+    Demonstrations::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("checkpoints/experts/hopper-demos.safetensors"))
+        .unwrap()
+}
+
+/// `bgail-sac` at a test's size: 2 particles, small nets, a buffer that wraps.
+fn small() -> OffPolicyConfig {
+    let mut c = zoo::preset::preset("Hopper-v5").offpolicy_config(Algo::BgailSac);
+    c.disc.particles = 2;
+    c.sac.hidden = vec![32, 32];
+    c.sac.batch = 32;
+    c.sac.learning_starts = 300;
+    c.sac.buffer = 700;
+    c.total_steps = 1200;
+    c.steps_per_iteration = 100;
+    c.eval_every = 400;
+    c.checkpoint_every = 2;
+    c.disc_batch = 32;
+    c
+}
+
+fn without_wall(dir: &Path) -> Vec<String> {
+    std::fs::read_to_string(dir.join("metrics.csv"))
+        .unwrap()
+        .lines()
+        .map(|l| l.split(',').enumerate().filter(|(i, _)| *i != 2).map(|(_, v)| v).collect::<Vec<_>>().join(","))
+        .collect()
+}
+
+#[test]
+fn a_killed_run_resumes_bit_identical_replay_buffer_included() {
+    let task = task_by_name("hopper").unwrap();
+    let demos = demos();
+    let (straight, killed): (PathBuf, PathBuf) =
+        (common::fresh_dir("offpolicy", "straight"), common::fresh_dir("offpolicy", "killed"));
+    train_offpolicy(RunDir::open(&straight, false, false).unwrap(), task, Some(&demos), small(), 7, None, false, None)
+        .unwrap();
+    // Stopped at iteration 5 with its checkpoint written...
+    train_offpolicy(RunDir::open(&killed, false, false).unwrap(), task, Some(&demos), small(), 7, None, false, Some(5))
+        .unwrap();
+    // ...then killed later: more transitions and rows written past that checkpoint.
+    let replay = replay_path(&killed);
+    let mut bytes = std::fs::read(&replay).unwrap();
+    bytes.extend(std::iter::repeat_n(0x5a, 100 * (2 * 12 + 3 + 2) * 4));
+    std::fs::write(&replay, bytes).unwrap();
+    let mut csv = std::fs::read_to_string(killed.join("metrics.csv")).unwrap();
+    csv.push_str("6,600,1.0,0,0,0,0,0,0,0,0,0,0,NaN\n");
+    std::fs::write(killed.join("metrics.csv"), csv).unwrap();
+    // A resume needs no settings: they come from the checkpoint.
+    train_offpolicy(RunDir::open(&killed, true, false).unwrap(), task, Some(&demos), small(), 0, None, false, None)
+        .unwrap();
+
+    let (a, b) = (
+        zoo::checkpoint::Checkpoint::load(&zoo::run::last_path(&straight)).unwrap(),
+        zoo::checkpoint::Checkpoint::load(&zoo::run::last_path(&killed)).unwrap(),
+    );
+    assert_eq!(a.meta("env_steps"), Some("1200"));
+    assert_eq!(a.tensors.keys().collect::<Vec<_>>(), b.tensors.keys().collect::<Vec<_>>());
+    for (name, t) in &a.tensors {
+        assert!(t == &b.tensors[name], "{name} differs after the resume");
+    }
+    for (key, value) in &a.metadata {
+        if key != "wall_s" {
+            assert_eq!(Some(value.as_str()), b.meta(key), "{key}");
+        }
+    }
+    // Row 5 of the stopped run also holds the evaluation made when it checkpointed there.
+    let without_eval = |rows: Vec<String>| -> Vec<String> {
+        rows.into_iter().map(|r| r.rsplit_once(',').map_or(r.clone(), |(head, _)| head.to_string())).collect()
+    };
+    let (a_rows, b_rows) = (without_wall(&straight), without_wall(&killed));
+    assert_eq!(without_eval(a_rows.clone()), without_eval(b_rows.clone()), "rows lost or repeated");
+    for (i, (x, y)) in a_rows.iter().zip(&b_rows).enumerate() {
+        if i != 5 {
+            assert_eq!(x, y);
+        }
+    }
+    assert_eq!(without_wall(&straight).len(), 13);
+    assert_eq!(
+        std::fs::read(replay_path(&straight)).unwrap(),
+        std::fs::read(&replay).unwrap(),
+        "the replay files differ"
+    );
+}
+
+/// SAC on Hopper's own reward (the `zoo expert --algo sac` loop, at 2×64 to keep it short)
+/// learns to hop: 10 000 env steps, 9000 of them updated on, take the deterministic return from
+/// the initial actor's to several times it.
+#[test]
+fn short_sac_run_on_hoppers_reward_learns() {
+    let task = task_by_name("hopper").unwrap();
+    let mut config = zoo::preset::preset("Hopper-v5").sac_expert_config();
+    config.sac.hidden = vec![64, 64];
+    config.sac.learning_starts = 1000;
+    config.total_steps = 10_000;
+    config.steps_per_iteration = 1000;
+    config.eval_every = 1000;
+    let dir = common::fresh_dir("offpolicy", "sac-expert");
+    train_offpolicy(RunDir::open(&dir, false, false).unwrap(), task, None, config, 0, None, false, None).unwrap();
+    let rows = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    let curve: Vec<f64> = rows
+        .lines()
+        .skip(1)
+        .filter_map(|l| l.rsplit(',').next()?.parse::<f64>().ok())
+        .filter(|v| v.is_finite())
+        .collect();
+    println!("deterministic return every 1000 steps (the first before any update): {curve:?}");
+    assert_eq!(curve.len(), 10);
+    // Measured: 15 before any update, 180–300 from 3000 steps on (one seed, noisy).
+    let late = curve[7..].iter().copied().fold(f64::MIN, f64::max);
+    assert!(curve[9] > 4.0 * curve[0] && late > 200.0, "{curve:?}");
+}
