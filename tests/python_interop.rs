@@ -1,4 +1,5 @@
-//! Python against zoo: the numpy recipe of docs/http.md gives the same actions as the library
+//! Python against zoo: the numpy recipe of docs/http.md gives the same actions as the library,
+//! on-policy and off-policy
 //! (tests/fixtures/act_numpy.py), and Python's `urllib` gets a readable 413 for an oversized body.
 //!
 //! These need a Python with numpy and safetensors, named by ZOO_PYTHON when the tests are
@@ -48,7 +49,25 @@ fn numpy_recipe_reproduces_the_policy() {
     t.iterate().unwrap();
     let bgail = dir.join("bgail.safetensors");
     t.checkpoint().unwrap().save(&bgail).unwrap();
-    for checkpoint in [root.join("checkpoints/experts/hopper.safetensors"), bgail] {
+    // An off-policy imitator (SAC actor, tanh squash, absorbing indicator) after some updates.
+    let mut sac_config = zoo::preset::preset("Hopper-v5").offpolicy_config(zoo::imitation::trainer::Algo::GailSac);
+    sac_config.sac.hidden = vec![16, 16];
+    sac_config.sac.learning_starts = 100;
+    sac_config.sac.batch = 16;
+    sac_config.disc_batch = 16;
+    sac_config.steps_per_iteration = 150;
+    let mut off = zoo::imitation::offpolicy::OffPolicyTrainer::new(
+        zoo::envs::task_by_name("hopper").unwrap(),
+        Some(&demos),
+        sac_config,
+        2,
+        None,
+    )
+    .unwrap();
+    zoo::run::Training::iterate(&mut off).unwrap();
+    let sac = dir.join("gail-sac.safetensors");
+    off.checkpoint().unwrap().save(&sac).unwrap();
+    for checkpoint in [root.join("checkpoints/experts/hopper.safetensors"), bgail, sac] {
         let mut child = Command::new(&python)
             .arg(&script)
             .arg(&checkpoint)

@@ -78,6 +78,16 @@ pub struct TrainArgs {
     /// Env worker threads.
     #[arg(long, default_value_t = 2)]
     workers: usize,
+    /// Off-policy: the generator's reward, the negated predictive cost (the paper's) or the mean
+    /// logit (DAC's log D − log(1 − D)) (default: the preset's).
+    #[arg(long, value_enum)]
+    reward: Option<zoo::imitation::offpolicy::RewardForm>,
+    /// Off-policy: one SVGD step every N env steps (default: the preset's).
+    #[arg(long)]
+    disc_every: Option<usize>,
+    /// Off-policy: the particles' Adam learning rate (default: the preset's).
+    #[arg(long)]
+    disc_lr: Option<f64>,
 }
 
 /// What a resumed run records of itself: its checkpoint's metadata.
@@ -387,6 +397,18 @@ fn run_offpolicy(args: &TrainArgs, dir: RunDir, algo: Algo) -> Result<ExitCode> 
         }
         if let Some(s) = steps {
             config.total_steps = s;
+        }
+        if !dir.resuming {
+            if let Some(r) = args.reward {
+                config.reward = r;
+            }
+            if let Some(n) = args.disc_every {
+                anyhow::ensure!(n >= 1, "--disc-every must be at least 1");
+                config.disc_every = n;
+            }
+            if let Some(lr) = args.disc_lr {
+                config.disc.lr = lr;
+            }
         }
         let seed = recorded.as_ref().map_or(args.seed.unwrap_or(0), |r| r.1);
         Ok((task, demos, config, seed, (demos_path, trajectories)))

@@ -366,6 +366,9 @@ impl OffPolicyTrainer {
         ckpt.set_meta("seed", self.seed);
         ckpt.set_meta("wall_s", self.wall_s);
         ckpt.set_meta("replay_pushed", self.buffer.pushed());
+        // What a reader needs to turn the squashed action into the env's (docs/http.md).
+        ckpt.set_meta("action_low", serde_json::to_string(&self.low)?);
+        ckpt.set_meta("action_high", serde_json::to_string(&self.high)?);
         for (name, rng) in [("act_rng", &self.act_rng), ("sac_rng", &self.sac_rng), ("disc_rng", &self.disc_rng)] {
             ckpt.set_meta(&format!("{name}_word_pos"), rng.get_word_pos());
         }
