@@ -67,6 +67,14 @@ fn main() -> ExitCode {
     }
     keep_freed_memory();
     let cli = Cli::parse();
+    // Rust ignores SIGPIPE, so printing into a closed pipe (`zoo env list | head -1`) panics.
+    // Commands that print die quietly instead, as Unix tools do; the server, whose clients may
+    // hang up mid-reply, keeps the error as an error.
+    let serves = matches!(cli.command, Command::Serve(_) | Command::Bench(cli::bench::BenchCommand::Serve(_)));
+    if !serves {
+        // SAFETY: restores a signal's default action before any thread starts.
+        unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
+    }
     // Trainings and grids stop cleanly on SIGTERM/SIGINT (zoo::run); other commands keep the
     // default action.
     if matches!(cli.command, Command::Train(_) | Command::Expert(_) | Command::Experiment(_)) {

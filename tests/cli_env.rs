@@ -118,3 +118,23 @@ fn bench_svgd_prints_a_json_line() {
         last["batched_step_s"].as_f64().unwrap() > 0.0 && last["ratio_separate_to_batched"].as_f64().unwrap() > 0.0
     );
 }
+
+/// Printing into a pipe the reader has closed (`zoo env list | head -1`) ends the command as a
+/// Unix tool ends, by SIGPIPE, not with a panic.
+#[test]
+fn a_closed_pipe_ends_the_command_quietly() {
+    use std::io::Read;
+    use std::os::unix::process::ExitStatusExt;
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_zoo"))
+        .args(["bench", "env", "--steps", "2000", "--json"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let mut stderr = String::new();
+    child.stderr.take().unwrap().read_to_string(&mut stderr).unwrap();
+    let status = child.wait().unwrap();
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(status.signal(), Some(libc::SIGPIPE), "{status:?}");
+}

@@ -190,6 +190,15 @@ impl RolloutPhysics {
     pub fn steps(&self) -> usize {
         self.states.len()
     }
+
+    /// Physics recorded as it ran: (MuJoCo state, env action) per step.
+    pub fn from_trace(task: &'static dyn Task, trace: &[(Vec<f64>, Vec<f64>)]) -> Self {
+        Self {
+            task,
+            states: trace.iter().map(|(s, _)| s.clone()).collect(),
+            actions: trace.iter().flat_map(|(_, a)| a.iter().copied()).collect(),
+        }
+    }
 }
 
 /// Seconds a bare `mj_step` × frame-skip loop takes over a rollout's steps, on one thread, with

@@ -4,6 +4,7 @@
 pub mod env;
 pub mod gemm;
 pub mod iteration;
+pub mod offpolicy;
 pub mod serve;
 pub mod svgd;
 pub mod trpo;

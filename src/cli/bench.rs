@@ -26,6 +26,22 @@ pub enum BenchCommand {
     Gemm(BenchGemmArgs),
     /// /act requests per second and latency on loopback, batch 1 and 64, concurrent clients.
     Serve(BenchServeArgs),
+    /// The off-policy loop (bgail-sac by default): a SAC gradient step, an SVGD step, and whole
+    /// env steps with their updates, against the bare physics of the same steps.
+    Offpolicy(BenchOffPolicyArgs),
+}
+
+#[derive(Args)]
+pub struct BenchOffPolicyArgs {
+    #[arg(long, default_value = "hopper")]
+    env: String,
+    #[arg(long, value_enum, default_value_t = Algo::BgailSac)]
+    algo: Algo,
+    /// Env steps of the loop to time.
+    #[arg(long, default_value_t = 1000)]
+    steps: usize,
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -131,7 +147,28 @@ pub fn run(command: BenchCommand) -> Result<ExitCode> {
         BenchCommand::Iteration(args) => iteration(args),
         BenchCommand::Trpo(args) => trpo(args),
         BenchCommand::Env(args) => env(args),
+        BenchCommand::Offpolicy(args) => offpolicy(args),
     }
+}
+
+fn offpolicy(args: BenchOffPolicyArgs) -> Result<ExitCode> {
+    let task = envs::task_by_name(&args.env)?;
+    anyhow::ensure!(args.algo.is_off_policy() && args.algo != Algo::ExpertSac, "--algo must be bgail-sac or gail-sac");
+    anyhow::ensure!(args.steps >= 1, "--steps must be at least 1");
+    let demos = zoo::imitation::recipe::load_or_rebuild(&shipped_demos(task.spec().name), task.spec().id)?;
+    let b = zoo::bench::offpolicy::bench_offpolicy(task, &demos, args.algo, args.steps)?;
+    println!("{} {} (K = {}), median of 100 of each update, {} loop steps:", b.env, b.algo, b.particles, args.steps);
+    println!(
+        "  SAC gradient step  {:>8.2} ms  (critics, actor, temperature and targets on 256 rows, with their rewards)",
+        b.update_ms
+    );
+    println!("  SVGD step          {:>8.2} ms  (256 replay pairs against 256 expert pairs)", b.disc_step_ms);
+    println!(
+        "  whole loop         {:>8.1} env steps/s; CPU {:.3} s per 1000 steps ({:.1}x the bare physics of those steps, {:.3} s)",
+        b.loop_steps_per_s, b.cpu_s_per_1000_steps, b.cpu_ratio_to_physics, b.physics_s_per_1000_steps
+    );
+    print_json(args.json, &b)?;
+    Ok(ExitCode::SUCCESS)
 }
 
 fn serve(args: BenchServeArgs) -> Result<ExitCode> {

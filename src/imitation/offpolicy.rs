@@ -145,7 +145,7 @@ pub struct OffPolicyTrainer {
     /// Exploration: the random actions before learning starts, then the actor's noise.
     act_rng: ChaCha8Rng,
     /// SAC's minibatches and noise.
-    sac_rng: ChaCha8Rng,
+    pub sac_rng: ChaCha8Rng,
     /// The discriminator's minibatches.
     disc_rng: ChaCha8Rng,
     pub iteration: usize,
@@ -157,6 +157,9 @@ pub struct OffPolicyTrainer {
     demos_sha256: Option<String>,
     /// Where the demonstrations came from (recorded in checkpoints, so that a resume finds them).
     pub demos_source: Option<(PathBuf, Option<usize>)>,
+    /// When set, every env step's MuJoCo state and env action are recorded here (for the
+    /// physics reference of `zoo bench offpolicy`).
+    pub trace: Option<Vec<(Vec<f64>, Vec<f64>)>>,
 }
 
 /// The replay buffer's file in a run folder.
@@ -215,6 +218,7 @@ impl OffPolicyTrainer {
             high,
             demos_sha256,
             demos_source: None,
+            trace: None,
             config,
         })
     }
@@ -224,7 +228,7 @@ impl OffPolicyTrainer {
     }
 
     /// One env step and the updates that follow it; returns the return of an episode it ended.
-    fn step(&mut self, stats: &mut OffPolicyStats) -> Result<Option<f64>> {
+    pub fn step(&mut self, stats: &mut OffPolicyStats) -> Result<Option<f64>> {
         let spec = self.task.spec();
         let obs = augment(self.env.obs(), self.config.absorbing);
         let action: Vec<f64> = if self.env_steps < self.config.sac.learning_starts {
@@ -232,7 +236,11 @@ impl OffPolicyTrainer {
         } else {
             self.sac.act_sampled(&obs, &mut self.act_rng)?
         };
-        let step = self.env.step(&to_env(&action, &self.low, &self.high))?;
+        let env_action = to_env(&action, &self.low, &self.high);
+        if let Some(trace) = &mut self.trace {
+            trace.push((self.env.snapshot().mujoco_state, env_action.clone()));
+        }
+        let step = self.env.step(&env_action)?;
         self.episode_return += step.reward;
         self.episode_length += 1;
         self.env_steps += 1;
@@ -293,7 +301,7 @@ impl OffPolicyTrainer {
     }
 
     /// One SVGD step of the particles: replay pairs against expert pairs, both `disc_batch`.
-    fn discriminator_step(&mut self) -> Result<DiscStats> {
+    pub fn discriminator_step(&mut self) -> Result<DiscStats> {
         let (width, ad, n) = (self.width(), self.task.spec().act_dim, self.config.disc_batch);
         let drawn = self.buffer.sample(n, &mut self.disc_rng);
         let agent_obs: Vec<f64> = drawn.obs.iter().map(|&v| f64::from(v)).collect();
@@ -314,7 +322,7 @@ impl OffPolicyTrainer {
 
     /// A replay minibatch with its rewards: the env's, or the particles' given afresh, with the
     /// mean spread of the particles' rewards.
-    fn sac_batch(&mut self) -> Result<(SacBatch, f64)> {
+    pub fn sac_batch(&mut self) -> Result<(SacBatch, f64)> {
         let drawn = self.buffer.sample(self.config.sac.batch, &mut self.sac_rng);
         let (rewards, disagreement) = match &self.disc {
             None => (drawn.rewards.clone(), 0.0),

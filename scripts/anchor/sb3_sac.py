@@ -1,0 +1,41 @@
+"""Seconds per 1000 env steps of Stable-Baselines3's SAC on a MuJoCo task, with zoo's SAC
+settings: 2x256 ReLU nets, batch 256, one gradient step per env step, one env, one torch thread.
+
+    python scripts/anchor/sb3_sac.py ENV_ID STEPS
+
+It first fills the buffer with 1000 random steps and takes 300 updated ones, then times STEPS
+more (each followed by its gradient step). Prints one JSON line:
+{"seconds_per_1000_steps": ..., "cpu_seconds_per_1000_steps": ..., "steps": ...}.
+Used by scripts/bench-anchor-sac.sh.
+"""
+import json
+import sys
+import time
+
+import gymnasium as gym
+import torch
+from stable_baselines3 import SAC
+
+torch.set_num_threads(1)
+env_id, steps = sys.argv[1], int(sys.argv[2])
+env = gym.make(env_id)
+model = SAC(
+    "MlpPolicy",
+    env,
+    learning_rate=3e-4,
+    buffer_size=1_000_000,
+    learning_starts=1000,
+    batch_size=256,
+    tau=0.005,
+    gamma=0.99,
+    train_freq=1,
+    gradient_steps=1,
+    policy_kwargs=dict(net_arch=[256, 256]),
+    seed=0,
+    device="cpu",
+)
+model.learn(1300)
+wall, cpu = time.perf_counter(), time.process_time()
+model.learn(steps, reset_num_timesteps=False)
+wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+print(json.dumps({"seconds_per_1000_steps": wall / steps * 1000, "cpu_seconds_per_1000_steps": cpu / steps * 1000, "steps": steps}))

@@ -1,0 +1,92 @@
+//! `zoo bench offpolicy`: the off-policy loop (SAC on the particles' predictive reward) on a
+//! task: one SAC gradient step and one SVGD step on their own, and whole env steps of the loop
+//! (each with its updates), in wall and CPU time, against the bare physics of the same steps.
+
+use anyhow::Result;
+use serde::Serialize;
+
+use super::env::{RolloutPhysics, thread_cpu_seconds};
+use super::{median, time};
+use crate::envs::Task;
+use crate::imitation::Demonstrations;
+use crate::imitation::offpolicy::{OffPolicyStats, OffPolicyTrainer};
+use crate::imitation::trainer::Algo;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct OffPolicyBench {
+    pub bench: &'static str,
+    pub env: &'static str,
+    pub algo: &'static str,
+    pub particles: usize,
+    /// One SAC gradient step (critics, actor, temperature, targets) on a 256-row minibatch, with
+    /// the particles' rewards for it, in ms.
+    pub update_ms: f64,
+    /// One SVGD step of the particles on 256 replay pairs against 256 expert pairs, in ms.
+    pub disc_step_ms: f64,
+    /// Env steps per second of the whole loop (each step followed by its updates).
+    pub loop_steps_per_s: f64,
+    /// CPU seconds of the loop per 1000 env steps (one thread: the loop has no other).
+    pub cpu_s_per_1000_steps: f64,
+    /// The bare physics of the same 1000 steps (`mj_step` × frame skip from each state they
+    /// stepped from), on the thread's CPU clock.
+    pub physics_s_per_1000_steps: f64,
+    pub cpu_ratio_to_physics: f64,
+}
+
+pub fn bench_offpolicy(
+    task: &'static dyn Task,
+    demos: &Demonstrations,
+    algo: Algo,
+    steps: usize,
+) -> Result<OffPolicyBench> {
+    let spec = task.spec();
+    let mut config = crate::preset::preset(spec.id).offpolicy_config(algo);
+    config.sac.learning_starts = 1000;
+    config.total_steps = usize::MAX;
+    let particles = config.disc.particles;
+    let mut trainer = OffPolicyTrainer::new(task, Some(demos), config, 0, None)?;
+    let mut stats = OffPolicyStats::default();
+    // Random steps to fill the buffer, then a few hundred updated ones to settle.
+    for _ in 0..1300 {
+        trainer.step(&mut stats)?;
+    }
+    let mut update_times = Vec::new();
+    for _ in 0..100 {
+        let start = std::time::Instant::now();
+        let (batch, _) = trainer.sac_batch()?;
+        let mut rng = trainer.sac_rng.clone();
+        trainer.sac.update(&batch, &mut rng)?;
+        trainer.sac_rng = rng;
+        update_times.push(start.elapsed().as_secs_f64());
+    }
+    let mut disc_times = Vec::new();
+    if particles > 0 {
+        for _ in 0..100 {
+            let (r, s) = time(|| trainer.discriminator_step());
+            r?;
+            disc_times.push(s);
+        }
+    }
+    trainer.trace = Some(Vec::new());
+    let (wall_start, cpu_start) = (std::time::Instant::now(), thread_cpu_seconds());
+    for _ in 0..steps {
+        trainer.step(&mut stats)?;
+    }
+    let (wall, cpu) = (wall_start.elapsed().as_secs_f64(), thread_cpu_seconds() - cpu_start);
+    let trace = trainer.trace.take().unwrap_or_default();
+    let physics = RolloutPhysics::from_trace(task, &trace);
+    let physics_s = median((0..3).map(|_| physics.bare_seconds()).collect::<Result<Vec<_>, _>>()?);
+    let per_1000 = 1000.0 / steps as f64;
+    Ok(OffPolicyBench {
+        bench: "offpolicy",
+        env: spec.id,
+        algo: algo.name(),
+        particles,
+        update_ms: 1e3 * median(update_times),
+        disc_step_ms: if disc_times.is_empty() { 0.0 } else { 1e3 * median(disc_times) },
+        loop_steps_per_s: steps as f64 / wall,
+        cpu_s_per_1000_steps: cpu * per_1000,
+        physics_s_per_1000_steps: physics_s * per_1000,
+        cpu_ratio_to_physics: cpu / physics_s,
+    })
+}
