@@ -61,6 +61,14 @@ pub fn run(args: ExperimentArgs) -> Result<ExitCode> {
              Humanoid); drop --steps"
         );
     }
+    if args.protocol == Protocol::Table1
+        && let Some(a) = args.algo.iter().find(|a| a.is_off_policy())
+    {
+        anyhow::bail!(
+            "Table 1's protocol is the on-policy algorithms'; run {} under Figure 2's (drop --protocol)",
+            a.name()
+        );
+    }
     let budget = args.steps.unwrap_or(1_500_000);
     let results = args.results.clone().unwrap_or_else(|| match args.protocol {
         Protocol::Figure2 => PathBuf::from("results"),

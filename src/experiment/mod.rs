@@ -49,7 +49,11 @@ impl Cell {
     /// The cell's length under `protocol`: Figure 2's spends `budget` env steps; Table 1's is
     /// the GAIL paper's iteration count, whatever the budget.
     pub fn iterations_under(&self, protocol: Protocol, budget: usize) -> usize {
-        let config = crate::preset::preset(self.task.spec().id).protocol_config(self.algo, protocol);
+        let preset = crate::preset::preset(self.task.spec().id);
+        if self.algo.is_off_policy() {
+            return budget.div_ceil(preset.offpolicy_config(self.algo).steps_per_iteration).max(1);
+        }
+        let config = preset.protocol_config(self.algo, protocol);
         match protocol {
             Protocol::Figure2 => budget.div_ceil(config.batch).max(1),
             Protocol::Table1 => config.iterations,
@@ -70,9 +74,10 @@ pub struct Grid {
 
 impl Grid {
     pub fn new(tasks: Vec<&'static dyn Task>, algos: Vec<Algo>, seeds: Vec<u64>) -> Result<Self> {
-        if let Some(bc) = algos.iter().find(|a| **a == Algo::Bc) {
+        if let Some(bc) = algos.iter().find(|a| matches!(a, Algo::Bc | Algo::ExpertSac)) {
             bail!(
-                "the grid runs the adversarial algorithms (bgail, gail, gail-vanilla); train {} with `zoo train`",
+                "the grid runs the adversarial algorithms (bgail, gail, gail-vanilla, bgail-sac, gail-sac); train {} \
+                 with `zoo train`",
                 bc.name()
             );
         }
@@ -193,8 +198,6 @@ impl Runner {
             cell.task.spec().name,
             "--algo",
             cell.algo.name(),
-            "--protocol",
-            self.protocol.name(),
             "--seed",
             &seed,
             "--iters",
@@ -206,6 +209,9 @@ impl Runner {
             "--demos",
             &demos,
         ];
+        if !cell.algo.is_off_policy() {
+            args.extend(["--protocol", self.protocol.name()]);
+        }
         // `--resume --iters N` also carries a finished run on to N iterations. Without a checkpoint
         // (results copied without them, or a run killed before its first one) the run is
         // retrained from its seed, which ends the same.

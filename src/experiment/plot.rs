@@ -10,7 +10,13 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 const PANEL: (u32, u32) = (560, 420);
-const COLORS: [RGBColor; 3] = [RGBColor(120, 120, 120), RGBColor(31, 119, 180), RGBColor(214, 39, 40)];
+const COLORS: [RGBColor; 5] = [
+    RGBColor(120, 120, 120),
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+];
 
 /// (env steps, mean, std) along a curve.
 pub type Band = Vec<(f64, f64, f64)>;

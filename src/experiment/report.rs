@@ -12,8 +12,8 @@ use crate::checkpoint::write_atomic;
 use crate::envs::{self, Task};
 use crate::eval::{median_by_mean, ordinal};
 
-/// The columns of Table 1, in the paper's order.
-pub const ALGOS: [&str; 3] = ["gail-vanilla", "gail", "bgail"];
+/// The columns of the tables, in the paper's order, then the off-policy ones.
+pub const ALGOS: [&str; 5] = ["gail-vanilla", "gail", "bgail", "gail-sac", "bgail-sac"];
 
 /// A 50-trajectory evaluation (`zoo eval --json`).
 #[derive(Debug, Clone, Deserialize)]
