@@ -16,6 +16,7 @@ pub mod preset;
 pub mod rl;
 pub mod run;
 pub mod server;
+pub mod tensorboard;
 
 /// An error and its causes as one line, `outer: inner: …`, naming each cause once: many
 /// errors already include their source in their own message.

@@ -350,7 +350,7 @@ fn is_run_file(name: &str) -> bool {
         || name == "eval.json"
         || name == "replay.bin"
         || (name.starts_with("ckpt-") || name == "last.safetensors") && name.ends_with(".safetensors")
-        || name.starts_with("events.out.tfevents.")
+        || crate::tensorboard::is_event_file(name)
 }
 
 /// A run folder held for writing: locked for as long as this value lives, and checked to be
@@ -460,6 +460,8 @@ pub trait Training {
         Ok(())
     }
     fn checkpoint(&self) -> Result<crate::checkpoint::Checkpoint>;
+    /// The run's configuration as text, for TensorBoard.
+    fn config_text(&self) -> String;
 }
 
 /// One iteration as [`Training::record`] writes it down.
@@ -485,6 +487,12 @@ pub fn drive<T: Training>(training: &mut T, dir: &RunDir, progress: bool, stop_a
     }
     let at_end = |t: &T| t.finished() || stop_after.is_some_and(|s| t.iteration() >= s);
     let mut metrics = std::fs::OpenOptions::new().append(true).open(&metrics_path)?;
+    // TensorBoard's copy of the rows, written anew from them as they now stand.
+    let mut events = crate::tensorboard::EventWriter::rewrite(
+        &dir.path,
+        &std::fs::read_to_string(&metrics_path)?,
+        &training.config_text(),
+    )?;
     let bar = progress_bar(progress, training.planned_iterations() as u64, training.iteration() as u64);
     let _section = clean_stop_section();
     let wall_before = training.wall_s();
@@ -495,11 +503,13 @@ pub fn drive<T: Training>(training: &mut T, dir: &RunDir, progress: bool, stop_a
         let checkpointing = training.checkpoint_due() || at_end(training);
         let record = training.record(&stats, checkpointing)?;
         writeln!(metrics, "{}", record.row)?;
+        events.row(&record.row)?;
         bar.set_message(record.message);
         bar.inc(1);
         let stop = stop_requested();
         if checkpointing || stop.is_some() {
             metrics.flush()?;
+            events.flush()?;
             training.before_checkpoint()?;
             let mut ckpt = training.checkpoint()?;
             for (key, value) in &record.checkpoint_meta {
@@ -518,6 +528,7 @@ pub fn drive<T: Training>(training: &mut T, dir: &RunDir, progress: bool, stop_a
         }
     }
     bar.finish_and_clear();
+    events.flush()?;
     Ok(())
 }
 

@@ -342,3 +342,59 @@ fn schemathesis_finds_nothing_against_zoo_serve_and_its_contract() {
     let narrowed = text.split("=== narrowed").nth(1).expect("the narrowed run");
     assert!(narrowed.contains("passed") && !narrowed.contains("Missing test data"), "{narrowed}");
 }
+
+/// TensorBoard's own reader (`EventAccumulator`) sees every scalar of `metrics.csv` for every
+/// iteration exactly once, at its `env_steps`, equal to the CSV (to f32's precision, TensorBoard's
+/// scalars' type), and the run's config as text: after `zoo train --iters 30`, rows written
+/// past the last checkpoint by a run then killed, and a resume to 60.
+#[test]
+#[cfg_attr(not(zoo_python), ignore = "needs ZOO_PYTHON, a Python with tensorboard (make test sets it)")]
+fn tensorboard_reads_every_metrics_row_once_across_a_resume() {
+    let python = python();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let run = common::fresh_dir("interop", "tensorboard");
+    let train = |extra: &[&str]| {
+        let mut args = vec!["train", "--algo", "gail", "--batch", "200", "--out", run.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        let (code, _, stderr) = common::zoo(&args);
+        assert_eq!(code, 0, "{stderr}");
+    };
+    train(&["--iters", "30"]);
+    // A run killed after its checkpoint at 30 had written rows 31–33 (resume drops them).
+    let mut csv = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+    for i in 31..34 {
+        csv.push_str(&format!("{i},{},1,1,1,1,1,1,1,1,1,NaN\n", i * 200));
+    }
+    std::fs::write(run.join("metrics.csv"), csv).unwrap();
+    train(&["--resume", "--iters", "60"]);
+    let out = Command::new(&python).arg(root.join("tests/fixtures/tensorboard_read.py")).arg(&run).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let read: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let csv = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    assert_eq!(rows.len(), 60);
+    let step = header.iter().position(|h| *h == "env_steps").unwrap();
+    let mut checked = 0;
+    for (c, name) in header.iter().enumerate().filter(|(c, _)| *c != step) {
+        let expected: Vec<(f64, f64)> = rows.iter().filter(|r| r[c].is_finite()).map(|r| (r[step], r[c])).collect();
+        let series = read["scalars"][*name].as_array().unwrap_or_else(|| panic!("no {name} in TensorBoard"));
+        assert_eq!(series.len(), expected.len(), "{name}: {} points for {} rows", series.len(), expected.len());
+        for (point, (s, v)) in series.iter().zip(&expected) {
+            let (got_step, got) = (point[0].as_f64().unwrap(), point[1].as_f64().unwrap());
+            assert_eq!(got_step, *s, "{name}");
+            assert!((got - v).abs() <= 1e-6 * v.abs().max(1.0), "{name} at {s}: {got} vs {v}");
+            checked += 1;
+        }
+    }
+    assert!(checked > 500, "{checked}");
+    let config = read["text"]["config"][0].as_str().unwrap();
+    assert!(config.contains("\"algo\": \"gail\"") && config.contains("\"batch\": 200"), "{config}");
+    // One event file: the resume rewrote it.
+    let files = std::fs::read_dir(&run)
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().starts_with("events.out.tfevents."))
+        .count();
+    assert_eq!(files, 1);
+}

@@ -566,6 +566,10 @@ impl Training for OffPolicyTrainer {
     fn checkpoint(&self) -> Result<Checkpoint> {
         OffPolicyTrainer::checkpoint(self)
     }
+
+    fn config_text(&self) -> String {
+        serde_json::to_string_pretty(&self.config).unwrap_or_default()
+    }
 }
 
 /// Runs (or resumes) an off-policy training in `dir`: `metrics.csv`, checkpoints and the

@@ -568,6 +568,10 @@ impl crate::run::Training for Trainer {
     fn checkpoint(&self) -> Result<Checkpoint> {
         Trainer::checkpoint(self)
     }
+
+    fn config_text(&self) -> String {
+        serde_json::to_string_pretty(&self.config).unwrap_or_default()
+    }
 }
 
 /// Runs (or resumes) a training into `opts.out`: `metrics.csv`, `ckpt-<iter>.safetensors` and

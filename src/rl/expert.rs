@@ -174,6 +174,17 @@ impl Training for ExpertRun {
         ckpt.set_meta("rng_word_pos", self.rng.get_word_pos());
         Ok(ckpt)
     }
+
+    fn config_text(&self) -> String {
+        format!(
+            "{}\ntotal_steps = {}, batch = {}, n_envs = {}, checkpoint_every = {}",
+            serde_json::to_string_pretty(&self.config.agent).unwrap_or_default(),
+            self.total_steps,
+            self.config.batch,
+            self.config.n_envs,
+            self.config.checkpoint_every
+        )
+    }
 }
 
 /// Trains (or resumes) an expert into `opts.out`, as [`crate::imitation::trainer::train`] does
