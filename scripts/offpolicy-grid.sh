@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Off-policy BGAIL's grid (bgail-sac and gail-sac under Figure 2's protocol, into
+# results/<task>/<algo>-s<seed>/ beside the on-policy cells), on one build
+# (results/offpolicy-BUILD, see scripts/grid-build.sh), JOBS cells at a time (default 1, beside
+# Table 1's grid) at the lowest priority: 3 seeds of each on Hopper and HalfCheetah, then on
+# Walker2d and Ant, then one of each on Humanoid. Each cell runs its preset's budget.
+#
+#   scripts/offpolicy-grid.sh
+#
+# Stop it with SIGTERM; running this again, on any machine, resumes it (each cell's replay file
+# is kept beside its checkpoint).
+set -euo pipefail
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+cd "$root"
+bin=$(scripts/grid-build.sh results/offpolicy-BUILD)
+grid() {
+  local env=$1
+  shift
+  local steps
+  steps=$(grep -A30 '^\[bgail-sac\]' "models/$env.toml" | awk -F' = ' '/^total_steps/ {print $2; exit}')
+  nice -n 19 "$bin" experiment --env "$env" --algo bgail-sac,gail-sac --steps "$steps" --jobs "${JOBS:-1}" "$@"
+}
+for env in hopper halfcheetah walker2d ant; do grid "$env" --seeds 3; done
+grid humanoid --seeds 1
