@@ -11,12 +11,12 @@
 //! - temperature: E[−log α · (log π(ã|s) + H̄)], H̄ = −|A|;
 //! - targets: Q̄ ← (1 − τ) Q̄ + τ Q.
 
-use candle_core::{D, DType, Module, Result, Tensor, Var};
+use candle_core::{D, DType, Result, Tensor};
 use rand::Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-use crate::nn::{Adam, DEVICE, Mlp, Params, matrix, to_f64};
+use crate::nn::{Adam, DEVICE, Params, StackedMlp, matrix, to_f64};
 
 /// SB3's bounds on the actor's log-std.
 pub const LOG_STD_MIN: f64 = -20.0;
@@ -83,10 +83,10 @@ pub fn to_env(action: &[f64], low: &[f64], high: &[f64]) -> Vec<f64> {
     action.iter().zip(low.iter().zip(high)).map(|(a, (l, h))| l + 0.5 * (a + 1.0) * (h - l)).collect()
 }
 
-/// The actor: a ReLU MLP giving the mean and log-std of a Gaussian, squashed by tanh.
-#[derive(Clone)]
+/// The actor: a ReLU MLP giving the mean and log-std of a Gaussian, squashed by tanh. Its
+/// forward and backward are the fused MLP op's ([`StackedMlp`] with one net).
 pub struct SquashedGaussian {
-    pub net: Mlp,
+    pub net: StackedMlp,
     act_dim: usize,
 }
 
@@ -98,20 +98,24 @@ pub struct Sampled {
 }
 
 impl SquashedGaussian {
-    pub fn new(obs_dim: usize, act_dim: usize, hidden: &[usize], dtype: DType, rng: &mut impl Rng) -> Result<Self> {
-        Ok(Self { net: Mlp::relu(obs_dim, hidden, 2 * act_dim, dtype, rng)?, act_dim })
+    pub fn new(obs_dim: usize, act_dim: usize, hidden: &[usize], rng: &mut impl Rng) -> Result<Self> {
+        Ok(Self { net: StackedMlp::relu_uniform(1, obs_dim, hidden, 2 * act_dim, rng)?, act_dim })
     }
 
     pub fn act_dim(&self) -> usize {
         self.act_dim
     }
 
-    /// Mean and clamped log-std of u, each `[B, act_dim]`.
-    pub fn gaussian(&self, obs: &Tensor) -> Result<(Tensor, Tensor)> {
-        let out = self.net.forward(obs)?;
+    fn split(&self, out: Tensor) -> Result<(Tensor, Tensor)> {
+        let out = out.squeeze(0)?;
         let mean = out.narrow(D::Minus1, 0, self.act_dim)?;
         let log_std = out.narrow(D::Minus1, self.act_dim, self.act_dim)?.clamp(LOG_STD_MIN, LOG_STD_MAX)?;
         Ok((mean, log_std))
+    }
+
+    /// Mean and clamped log-std of u, each `[B, act_dim]`.
+    pub fn gaussian(&self, obs: &Tensor) -> Result<(Tensor, Tensor)> {
+        self.split(self.net.forward_as(obs, self.net.params.as_tensor(), true, false)?)
     }
 
     /// ã = tanh(μ + σ ε) for the given standard-normal noise `[B, act_dim]`, differentiable in
@@ -122,10 +126,8 @@ impl SquashedGaussian {
 
     /// The same sample with the actor held fixed (no graph into its parameters).
     pub fn sample_frozen(&self, obs: &Tensor, noise: &Tensor) -> Result<Sampled> {
-        let out = self.net.forward_frozen(obs)?;
-        let mean = out.narrow(D::Minus1, 0, self.act_dim)?;
-        let log_std = out.narrow(D::Minus1, self.act_dim, self.act_dim)?.clamp(LOG_STD_MIN, LOG_STD_MAX)?;
-        Self::squash((mean, log_std), noise)
+        let out = self.net.forward_as(obs, &self.net.params.as_tensor().detach(), false, false)?;
+        Self::squash(self.split(out)?, noise)
     }
 
     fn squash((mean, log_std): (Tensor, Tensor), noise: &Tensor) -> Result<Sampled> {
@@ -135,63 +137,52 @@ impl SquashedGaussian {
 
     /// The deterministic action: tanh of the mean.
     pub fn mode(&self, obs: &Tensor) -> Result<Tensor> {
-        self.gaussian(obs)?.0.tanh()
+        let out = self.net.forward_as(obs, &self.net.params.as_tensor().detach(), false, false)?;
+        self.split(out)?.0.tanh()
     }
 }
 
-/// Twin Q networks on [s, a] and their Polyak-averaged targets.
+/// Twin Q networks on [s, a], evaluated together by the fused op, and their Polyak-averaged
+/// targets.
 pub struct TwinCritic {
-    pub q: [Mlp; 2],
-    pub target: [Mlp; 2],
+    pub q: StackedMlp,
+    pub target: StackedMlp,
 }
 
 impl TwinCritic {
-    pub fn new(obs_dim: usize, act_dim: usize, hidden: &[usize], dtype: DType, rng: &mut impl Rng) -> Result<Self> {
-        let q = [
-            Mlp::relu(obs_dim + act_dim, hidden, 1, dtype, rng)?,
-            Mlp::relu(obs_dim + act_dim, hidden, 1, dtype, rng)?,
-        ];
-        let target = [copy_mlp(&q[0])?, copy_mlp(&q[1])?];
+    pub fn new(obs_dim: usize, act_dim: usize, hidden: &[usize], rng: &mut impl Rng) -> Result<Self> {
+        let q = StackedMlp::relu_uniform(2, obs_dim + act_dim, hidden, 1, rng)?;
+        let target = StackedMlp::relu_uniform(2, obs_dim + act_dim, hidden, 1, rng)?;
+        target.params.set(&q.params.as_tensor().copy()?)?;
         Ok(Self { q, target })
     }
 
-    fn values(nets: &[Mlp; 2], obs: &Tensor, actions: &Tensor) -> Result<[Tensor; 2]> {
+    /// Q_1 and Q_2 of (s, a), each `[B]`: differentiable in the critics' parameters, or, with
+    /// `frozen`, held fixed and differentiable in `actions` only.
+    fn values(net: &StackedMlp, obs: &Tensor, actions: &Tensor, frozen: bool) -> Result<[Tensor; 2]> {
         let x = Tensor::cat(&[obs, actions], D::Minus1)?;
-        Ok([nets[0].forward(&x)?.squeeze(D::Minus1)?, nets[1].forward(&x)?.squeeze(D::Minus1)?])
+        let out = if frozen {
+            net.forward_as(&x, &net.params.as_tensor().detach(), false, true)?
+        } else {
+            net.forward_as(&x, net.params.as_tensor(), true, false)?
+        };
+        let out = out.squeeze(D::Minus1)?;
+        Ok([out.get(0)?, out.get(1)?])
     }
 
-    /// The same values with the nets' parameters held fixed (gradients reach only the inputs).
-    fn values_frozen(nets: &[Mlp; 2], obs: &Tensor, actions: &Tensor) -> Result<[Tensor; 2]> {
+    /// The targets' values, outside any graph.
+    fn target_values(&self, obs: &Tensor, actions: &Tensor) -> Result<[Tensor; 2]> {
         let x = Tensor::cat(&[obs, actions], D::Minus1)?;
-        Ok([nets[0].forward_frozen(&x)?.squeeze(D::Minus1)?, nets[1].forward_frozen(&x)?.squeeze(D::Minus1)?])
+        let out = self.target.forward_as(&x, &self.target.params.as_tensor().detach(), false, false)?;
+        let out = out.squeeze(D::Minus1)?;
+        Ok([out.get(0)?, out.get(1)?])
     }
 
     /// Q̄ ← (1 − τ) Q̄ + τ Q.
     fn polyak(&self, tau: f64) -> Result<()> {
-        for (q, target) in self.q.iter().zip(&self.target) {
-            for (l, t) in q.layers.iter().zip(&target.layers) {
-                for (v, tv) in [(&l.weight, &t.weight), (&l.bias, &t.bias)] {
-                    tv.set(&((tv.as_tensor() * (1.0 - tau))? + (v.as_tensor() * tau)?)?)?;
-                }
-            }
-        }
-        Ok(())
+        let (t, q) = (self.target.params.as_tensor(), self.q.params.as_tensor());
+        self.target.params.set(&((t * (1.0 - tau))? + (q * tau)?)?.detach())
     }
-}
-
-/// A fresh MLP with `mlp`'s parameters (new variables, not shared).
-pub fn copy_mlp(mlp: &Mlp) -> Result<Mlp> {
-    let layers = mlp
-        .layers
-        .iter()
-        .map(|l| {
-            Ok(crate::nn::Linear {
-                weight: Var::from_tensor(&l.weight.as_tensor().copy()?)?,
-                bias: Var::from_tensor(&l.bias.as_tensor().copy()?)?,
-            })
-        })
-        .collect::<Result<Vec<_>>>()?;
-    Ok(Mlp { layers, activation: mlp.activation })
 }
 
 /// A minibatch of transitions, as the nets see them.
@@ -269,9 +260,9 @@ fn scalar(t: &Tensor) -> Result<f64> {
 
 impl Sac {
     pub fn new(obs_dim: usize, act_dim: usize, config: SacConfig, rng: &mut impl Rng) -> Result<Self> {
-        let actor = SquashedGaussian::new(obs_dim, act_dim, &config.hidden, DType::F32, rng)?;
-        let critic = TwinCritic::new(obs_dim, act_dim, &config.hidden, DType::F32, rng)?;
-        let actor_adam = Adam::new(Params::new(actor.net.named_vars()).len(), config.actor_lr);
+        let actor = SquashedGaussian::new(obs_dim, act_dim, &config.hidden, rng)?;
+        let critic = TwinCritic::new(obs_dim, act_dim, &config.hidden, rng)?;
+        let actor_adam = Adam::new(Self::actor_params(&actor).len(), config.actor_lr);
         let critic_adam = Adam::new(Self::critic_params(&critic).len(), config.critic_lr);
         let alpha_adam = Adam::new(1, config.alpha_lr);
         Ok(Self {
@@ -287,11 +278,11 @@ impl Sac {
     }
 
     fn critic_params(critic: &TwinCritic) -> Params {
-        let mut vars = Vec::new();
-        for (i, q) in critic.q.iter().enumerate() {
-            vars.extend(q.named_vars().into_iter().map(|(n, v)| (format!("q{i}.{n}"), v)));
-        }
-        Params::new(vars)
+        Params::new(vec![("q".into(), critic.q.params.clone())])
+    }
+
+    fn actor_params(actor: &SquashedGaussian) -> Params {
+        Params::new(vec![("actor".into(), actor.net.params.clone())])
     }
 
     pub fn alpha(&self) -> f64 {
@@ -302,14 +293,14 @@ impl Sac {
     /// outside the graph.
     pub fn critic_target(&self, batch: &SacBatch, noise: &Tensor) -> Result<Tensor> {
         let next = self.actor.sample_frozen(&batch.next_obs, noise)?;
-        let [q1, q2] = TwinCritic::values_frozen(&self.critic.target, &batch.next_obs, &next.actions)?;
+        let [q1, q2] = self.critic.target_values(&batch.next_obs, &next.actions)?;
         let soft = (q1.minimum(&q2)? - (next.log_prob * self.alpha())?)?;
         Ok((&batch.rewards + (&batch.discounts * soft)?)?.detach())
     }
 
     /// ½ Σ_i mean (Q_i(s, a) − y)², and mean Q_1(s, a).
     pub fn critic_loss(&self, batch: &SacBatch, target: &Tensor) -> Result<(Tensor, f64)> {
-        let [q1, q2] = TwinCritic::values(&self.critic.q, &batch.obs, &batch.actions)?;
+        let [q1, q2] = TwinCritic::values(&self.critic.q, &batch.obs, &batch.actions, false)?;
         let mean_q = scalar(&q1.mean_all()?)?;
         let l1 = (q1 - target)?.sqr()?.mean_all()?;
         let l2 = (q2 - target)?.sqr()?.mean_all()?;
@@ -320,7 +311,7 @@ impl Sac {
     pub fn actor_loss(&self, obs: &Tensor, noise: &Tensor) -> Result<(Tensor, Tensor)> {
         let sampled = self.actor.sample(obs, noise)?;
         // The critics are held fixed: the actor's step needs only the gradient through them.
-        let [q1, q2] = TwinCritic::values_frozen(&self.critic.q, obs, &sampled.actions)?;
+        let [q1, q2] = TwinCritic::values(&self.critic.q, obs, &sampled.actions, true)?;
         let loss = ((&sampled.log_prob * self.alpha())? - q1.minimum(&q2)?)?.mean_all()?;
         Ok((loss, sampled.log_prob))
     }
@@ -343,7 +334,7 @@ impl Sac {
         descend(&critic_params, &mut self.critic_adam, &critic_loss)?;
 
         let (actor_loss, log_prob) = self.actor_loss(&batch.obs, &noise)?;
-        let actor_params = Params::new(self.actor.net.named_vars());
+        let actor_params = Self::actor_params(&self.actor);
         descend(&actor_params, &mut self.actor_adam, &actor_loss)?;
 
         let log_prob = to_f64(&log_prob)?;
@@ -384,19 +375,21 @@ fn descend(params: &Params, adam: &mut Adam, loss: &Tensor) -> Result<()> {
 /// Checkpoint I/O: tensors `sac.actor.*`, `sac.q<i>.*`, `sac.target<i>.*` and the optimisers'
 /// `sac_adam.<actor|critic|alpha>.*`, metadata `sac.log_alpha`.
 impl Sac {
-    fn named_nets(&self) -> Vec<(String, &Mlp)> {
-        let mut nets = vec![("sac.actor".to_string(), &self.actor.net)];
-        for i in 0..2 {
-            nets.push((format!("sac.q{i}"), &self.critic.q[i]));
-            nets.push((format!("sac.target{i}"), &self.critic.target[i]));
-        }
-        nets
+    /// The nets under their checkpoint prefixes, each net of a stack named on its own
+    /// (`sac.actor`, `sac.q0`, `sac.q1`, `sac.target0`, `sac.target1`).
+    fn named_nets(&self) -> Vec<(&'static str, &StackedMlp, &'static [&'static str])> {
+        vec![
+            ("actor", &self.actor.net, &["sac.actor"]),
+            ("q", &self.critic.q, &["sac.q0", "sac.q1"]),
+            ("target", &self.critic.target, &["sac.target0", "sac.target1"]),
+        ]
     }
 
     pub fn write_to(&self, ckpt: &mut crate::checkpoint::Checkpoint) -> Result<()> {
-        for (prefix, net) in self.named_nets() {
-            for (name, var) in net.named_vars() {
-                ckpt.insert(format!("{prefix}.{name}"), var.dims().to_vec(), to_f64(var.as_tensor())?);
+        for (_, net, prefixes) in self.named_nets() {
+            for (name, shape, data) in net.named_particle_tensors()? {
+                let (k, rest) = name.split_once('.').expect("named <k>.l<i>.<what>");
+                ckpt.insert(format!("{}.{rest}", prefixes[k.parse::<usize>().expect("a net index")]), shape, data);
             }
         }
         for (name, adam) in [("actor", &self.actor_adam), ("critic", &self.critic_adam), ("alpha", &self.alpha_adam)] {
@@ -423,13 +416,20 @@ impl Sac {
             serde_json::from_str(ckpt.meta("sac").ok_or_else(|| mismatch("no SAC config in its metadata".into()))?)
                 .map_err(|e| mismatch(format!("SAC config does not parse: {e}")))?;
         let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
-        let mut sac = Sac::new(obs_dim, act_dim, config, &mut rng)?;
-        for (prefix, net) in sac.named_nets() {
-            for (name, var) in net.named_vars() {
-                let data = ckpt.tensor(&format!("{prefix}.{name}"), var.elem_count(), path)?;
-                var.set(&Tensor::from_slice(data, var.shape(), &DEVICE)?.to_dtype(var.dtype())?)?;
+        let sac = Sac::new(obs_dim, act_dim, config, &mut rng)?;
+        for (_, net, prefixes) in sac.named_nets() {
+            let mut particles = Vec::new();
+            for prefix in prefixes {
+                let mut flat = Vec::new();
+                for (i, w) in net.sizes().windows(2).enumerate() {
+                    flat.extend_from_slice(ckpt.tensor(&format!("{prefix}.l{i}.weight"), w[0] * w[1], path)?);
+                    flat.extend_from_slice(ckpt.tensor(&format!("{prefix}.l{i}.bias"), w[1], path)?);
+                }
+                particles.push(flat);
             }
+            net.set_particles(&particles)?;
         }
+        let mut sac = sac;
         sac.log_alpha = ckpt.tensor("sac.log_alpha", 1, path)?[0];
         if with_optimisers {
             for (name, adam) in
@@ -459,13 +459,15 @@ pub struct SquashedActor {
 
 impl SquashedActor {
     pub fn from_sac(sac: &Sac, low: &[f64], high: &[f64], absorbing: bool) -> Result<Self> {
-        let layers = sac
-            .actor
-            .net
-            .layers
-            .iter()
-            .map(|l| Ok((to_f64(l.weight.as_tensor())?, to_f64(l.bias.as_tensor())?)))
-            .collect::<Result<Vec<_>>>()?;
+        let flat = sac.actor.net.particles()?.remove(0);
+        let mut layers = Vec::new();
+        let mut offset = 0;
+        for w in sac.actor.net.sizes().windows(2) {
+            let (n_in, n_out) = (w[0], w[1]);
+            layers
+                .push((flat[offset..offset + n_in * n_out].to_vec(), flat[offset + n_in * n_out..][..n_out].to_vec()));
+            offset += n_in * n_out + n_out;
+        }
         Ok(Self { layers, act_dim: sac.actor.act_dim(), absorbing, low: low.to_vec(), high: high.to_vec() })
     }
 
@@ -520,14 +522,17 @@ mod tests {
         Sac::new(2, 1, config, &mut rng).unwrap()
     }
 
-    /// A ReLU MLP's output from its parameters, in f64.
-    fn forward(net: &Mlp, x: &[f64]) -> Vec<f64> {
-        let mut h = x.to_vec();
-        for (i, l) in net.layers.iter().enumerate() {
-            let (w, b) = (to_f64(l.weight.as_tensor()).unwrap(), to_f64(l.bias.as_tensor()).unwrap());
-            let inputs = h.len();
-            h = (0..b.len()).map(|o| b[o] + (0..inputs).map(|j| w[o * inputs + j] * h[j]).sum::<f64>()).collect();
-            if i + 1 < net.layers.len() {
+    /// Net `k` of a stack of ReLU MLPs on one row, from its parameters, in f64.
+    fn forward(net: &StackedMlp, k: usize, x: &[f64]) -> Vec<f64> {
+        let theta = net.particles().unwrap().remove(k);
+        let (mut h, mut offset) = (x.to_vec(), 0);
+        let layers = net.sizes().len() - 1;
+        for (i, w) in net.sizes().windows(2).enumerate() {
+            let (n_in, n_out) = (w[0], w[1]);
+            let (weight, bias) = (&theta[offset..offset + n_in * n_out], &theta[offset + n_in * n_out..][..n_out]);
+            offset += n_in * n_out + n_out;
+            h = (0..n_out).map(|o| bias[o] + (0..n_in).map(|j| weight[o * n_in + j] * h[j]).sum::<f64>()).collect();
+            if i + 1 < layers {
                 h.iter_mut().for_each(|v| *v = v.max(0.0));
             }
         }
@@ -566,14 +571,14 @@ mod tests {
         let noise = |e: &[f32]| Tensor::from_slice(e, (4, 1), &DEVICE).unwrap();
         let alpha = sac.alpha();
         let squash = |o: &[f64], e: f32| {
-            let out = forward(&sac.actor.net, o);
+            let out = forward(&sac.actor.net, 0, o);
             let log_std = out[1].clamp(LOG_STD_MIN, LOG_STD_MAX);
             let u = out[0] + log_std.exp() * f64::from(e);
             (u.tanh(), log_prob(u, out[0], log_std))
         };
-        let q = |nets: &[Mlp; 2], o: &[f64], a: f64| -> [f64; 2] {
+        let q = |nets: &StackedMlp, o: &[f64], a: f64| -> [f64; 2] {
             let x = [o[0], o[1], a];
-            [forward(&nets[0], &x)[0], forward(&nets[1], &x)[0]]
+            [forward(nets, 0, &x)[0], forward(nets, 1, &x)[0]]
         };
         let mut y = Vec::new();
         let (mut critic, mut actor, mut sum_log_prob) = (0.0, 0.0, 0.0);
@@ -610,21 +615,21 @@ mod tests {
         let mut sac = tiny();
         let (batch, ..) = batch();
         let before = sac.log_alpha;
-        let targets_before: Vec<f64> = sac.critic.target.iter().flat_map(flat).collect();
+        let targets_before: Vec<f64> = flat(&sac.critic.target);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
         sac.update(&batch, &mut rng).unwrap();
         let moved = sac.log_alpha - before;
         assert!((moved.abs() - sac.config.alpha_lr).abs() < 1e-9, "log α moved by {moved}");
-        let (tau, critics): (f64, Vec<f64>) = (sac.config.tau, sac.critic.q.iter().flat_map(flat).collect());
-        let targets: Vec<f64> = sac.critic.target.iter().flat_map(flat).collect();
+        let (tau, critics) = (sac.config.tau, flat(&sac.critic.q));
+        let targets = flat(&sac.critic.target);
         for ((t, t0), q) in targets.iter().zip(&targets_before).zip(&critics) {
             let want = (1.0 - tau) * t0 + tau * q;
             assert!((t - want).abs() < 1e-6, "target {t} vs {want}");
         }
     }
 
-    fn flat(m: &Mlp) -> Vec<f64> {
-        Params::new(m.named_vars()).flatten().unwrap()
+    fn flat(m: &StackedMlp) -> Vec<f64> {
+        m.particles().unwrap().concat()
     }
 
     /// The squashed log-density's correction, −Σ log(1 − tanh²(u)), against central differences
