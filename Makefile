@@ -15,10 +15,10 @@ main: mujoco
 # of the numpy recipe (docs/http.md), of the Python clients (clients/python) against zoo serve, and
 # the schema-driven fuzzing of zoo serve. The stamp names the package set, so a venv made for an
 # older set is completed.
-INTEROP := .venv-interop/.zoo-packages-5
+INTEROP := .venv-interop/.zoo-packages-6
 $(INTEROP):
 	python3 -m venv .venv-interop
-	.venv-interop/bin/pip install --quiet numpy safetensors "gymnasium[mujoco]==1.4.0" mujoco==3.17.0 "minari[create,hdf5]==0.5.4" schemathesis==4.32.5 tensorboard==2.20.0
+	.venv-interop/bin/pip install --quiet numpy safetensors "gymnasium[mujoco]==1.4.0" mujoco==3.17.0 "minari[create,hdf5]==0.5.4" schemathesis==4.32.5 tensorboard==2.20.0 pillow==13.0.0
 	touch $@
 
 # The whole test suite, built with optimisation.

@@ -20,6 +20,13 @@ fn main() {
     if std::env::var_os("ZOO_PYTHON").is_some() {
         println!("cargo::rustc-cfg=zoo_python");
     }
+    // `zoo render` needs EGL at run time (it is loaded, not linked); its tests run where the
+    // library is installed and are ignored elsewhere.
+    println!("cargo::rustc-check-cfg=cfg(zoo_egl)");
+    let egl = ["/usr/lib/x86_64-linux-gnu/libEGL.so.1", "/lib/x86_64-linux-gnu/libEGL.so.1", "/usr/lib64/libEGL.so.1"];
+    if egl.iter().any(|p| std::path::Path::new(p).exists()) {
+        println!("cargo::rustc-cfg=zoo_egl");
+    }
     println!("cargo::rerun-if-changed=build.rs");
     println!("cargo::rerun-if-changed=vendor/mujoco/lib/libmujoco.so");
 }

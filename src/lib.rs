@@ -13,6 +13,7 @@ pub mod imitation;
 pub mod model;
 pub mod nn;
 pub mod preset;
+pub mod render;
 pub mod rl;
 pub mod run;
 pub mod server;

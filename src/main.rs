@@ -33,6 +33,8 @@ enum Command {
     Experiment(cli::experiment::ExperimentArgs),
     /// Table 1, steps to 90% of the expert and learning curves from a results/ folder.
     Report(cli::report::ReportArgs),
+    /// A policy's episodes as an animated GIF, drawn by MuJoCo's renderer (needs EGL).
+    Render(cli::render::RenderArgs),
     /// Throughput benchmarks, each with its same-run reference.
     #[command(subcommand)]
     Bench(cli::bench::BenchCommand),
@@ -102,6 +104,7 @@ fn dispatch(command: Command) -> Result<ExitCode> {
         Command::Serve(a) => cli::serve::run(a),
         Command::Experiment(a) => cli::experiment::run(a),
         Command::Report(a) => cli::report::run(a),
+        Command::Render(a) => cli::render::run(a),
         Command::Bench(c) => cli::bench::run(c),
     }
 }

@@ -6,6 +6,7 @@ pub mod env;
 pub mod eval;
 pub mod experiment;
 pub mod expert;
+pub mod render;
 pub mod report;
 pub mod serve;
 pub mod train;
