@@ -44,14 +44,15 @@ impl CameraView {
     }
 
     fn camera(&self) -> MjvCamera {
-        let mut cam = MjvCamera::default();
-        cam.type_ = mujoco_rs::mujoco_c::mjtCamera::mjCAMERA_TRACKING as i32;
-        cam.trackbodyid = self.track_body;
-        cam.distance = self.distance;
-        cam.lookat = self.lookat;
-        cam.elevation = self.elevation;
-        cam.azimuth = self.azimuth;
-        cam
+        MjvCamera {
+            type_: mujoco_rs::mujoco_c::mjtCamera::mjCAMERA_TRACKING as i32,
+            trackbodyid: self.track_body,
+            distance: self.distance,
+            lookat: self.lookat,
+            elevation: self.elevation,
+            azimuth: self.azimuth,
+            ..MjvCamera::default()
+        }
     }
 }
 

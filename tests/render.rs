@@ -73,7 +73,7 @@ fn a_rendered_episode_is_a_gif_of_one_frame_per_rendered_step() {
     assert_eq!(code, 0, "{stderr}");
     let steps: usize = stdout.split(": ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
     // A frame at the reset, every 50 steps, and the last.
-    let expected = 1 + steps / 50 + usize::from(steps % 50 != 0);
+    let expected = 1 + steps / 50 + usize::from(!steps.is_multiple_of(50));
     let check = r#"
 import json, sys
 from PIL import Image, ImageChops
