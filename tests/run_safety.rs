@@ -400,8 +400,10 @@ fn train_without_resume_refuses_a_folder_that_holds_a_run_and_overwrite_starts_i
     let out = zoo_cmd(&train_args(&run, &["--iters", "1", "--overwrite"])).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let after = snapshot(&run);
-    let names: Vec<&String> = after.keys().collect();
+    let names: Vec<&String> = after.keys().filter(|n| !n.starts_with("events.out.tfevents.")).collect();
     assert_eq!(names, ["ckpt-1.safetensors", "last.safetensors", "metrics.csv"], "{names:?}");
+    // One TensorBoard file, the new run's.
+    assert_eq!(after.keys().filter(|n| n.starts_with("events.out.tfevents.")).count(), 1);
     assert_eq!(metric_rows(&run), 1);
     assert_eq!(checkpoint_iteration(&zoo::run::last_path(&run)), 1);
 }
