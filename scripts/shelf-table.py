@@ -1,0 +1,51 @@
+#!/usr/bin/env python3
+"""The table of checkpoints/README.md: every shipped imitation policy, with the run it came from,
+its 50-episode return (the run's own evaluation, and a re-evaluation on another seed) and ratio
+to the expert, its size, and the commands that evaluate, serve and render it.
+
+    python3 scripts/shelf-table.py [NEW_EVAL_SEED]     (standard library only; needs target/release/zoo)
+
+Re-evaluates each checkpoint over 50 episodes from NEW_EVAL_SEED (default 20261216).
+"""
+import json
+import os
+import struct
+import subprocess
+import sys
+
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+TASKS = [("hopper", "Hopper-v5"), ("walker2d", "Walker2d-v5"), ("halfcheetah", "HalfCheetah-v5"), ("ant", "Ant-v5"), ("humanoid", "Humanoid-v5")]
+ALGOS = ["bgail", "gail", "bgail-sac", "gail-sac"]
+seed = sys.argv[1] if len(sys.argv) > 1 else "20261216"
+
+
+def metadata(path):
+    with open(path, "rb") as f:
+        (n,) = struct.unpack("<Q", f.read(8))
+        return json.loads(f.read(n)).get("__metadata__", {})
+
+
+rows = []
+for task, env_id in TASKS:
+    expert = json.load(open(os.path.join(ROOT, "results", task, "expert.json")))
+    for algo in ALGOS:
+        ckpt = os.path.join("checkpoints", f"{task}-{algo}.safetensors")
+        if not os.path.exists(os.path.join(ROOT, ckpt)):
+            continue
+        meta = metadata(os.path.join(ROOT, ckpt))
+        run = f"results/{task}/{algo}-s{meta['seed']}"
+        recorded = json.load(open(os.path.join(ROOT, run, "eval.json")))
+        out = subprocess.run([os.path.join(ROOT, "target/release/zoo"), "eval", "--checkpoint", ckpt, "--episodes", "50",
+                              "--seed", seed, "--json"], cwd=ROOT, capture_output=True, text=True, check=True)
+        again = json.loads(out.stdout.strip().splitlines()[-1])
+        size = os.path.getsize(os.path.join(ROOT, ckpt)) / 1e6
+        protocol = "Figure 2" if json.loads(meta.get("config", "{}")).get("protocol", "figure2") == "figure2" else "Table 1"
+        rows.append(
+            f"| {env_id} | {algo} | {protocol}: [`{run}`]({os.path.relpath(os.path.join(ROOT, run), os.path.join(ROOT, 'checkpoints'))}), "
+            f"{int(meta['env_steps']) / 1e6:.2f} M steps | {recorded['mean']:.2f} ± {recorded['std']:.2f} "
+            f"({recorded['mean'] / expert['mean']:.2f}×) | {again['mean']:.2f} ± {again['std']:.2f} "
+            f"({again['mean'] / expert['mean']:.2f}×) | {size:.1f} MB |"
+        )
+print(f"| task | algorithm | protocol and run | 50 episodes (its run's evaluation) | 50 episodes from seed {seed} | size |")
+print("|---|---|---|---|---|---|")
+print("\n".join(rows))
