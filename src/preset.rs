@@ -123,6 +123,9 @@ pub struct OffPolicyPreset {
     pub prior_std: Option<f64>,
     pub disc_lr: f64,
     pub entropy_bonus: f64,
+    /// λ of a gradient penalty on the particles' logits (none when absent).
+    #[serde(default)]
+    pub gradient_penalty: Option<f64>,
     pub disc_every: usize,
     pub disc_batch: usize,
     pub reward: RewardForm,
@@ -232,6 +235,7 @@ impl Preset {
                 prior_std: a.prior_std,
                 class_means: a.class_means,
                 norm_floor: i.norm_floor,
+                gradient_penalty: None,
             },
             batch: a.batch,
             n_envs: i.n_envs,
@@ -274,6 +278,7 @@ impl Preset {
                 prior_std: p.prior_std,
                 class_means: false,
                 norm_floor: i.norm_floor,
+                gradient_penalty: p.gradient_penalty,
             },
             reward: p.reward,
             absorbing: p.absorbing,

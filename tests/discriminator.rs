@@ -263,11 +263,16 @@ fn grad_log_posterior_matches_finite_differences() {
     let agent = Pairs { piece_length: Some(6.0), ..Pairs::new(&ao, &aa, &agent_segments) };
     let expert = Pairs::new(&eo, &ea, &expert_segments);
     let sigma = 1.5;
-    for (likelihood, class_means) in
-        [(Likelihood::Surrogate, false), (Likelihood::Surrogate, true), (Likelihood::LogSumExp, false)]
-    {
+    // The last case adds a gradient penalty, whose gradient goes through a second backward pass.
+    for (likelihood, class_means, penalty) in [
+        (Likelihood::Surrogate, false, None),
+        (Likelihood::Surrogate, true, None),
+        (Likelihood::LogSumExp, false, None),
+        (Likelihood::Surrogate, false, Some(0.7)),
+    ] {
         let mut d = disc(3, likelihood, 0.2);
         d.config.class_means = class_means;
+        d.config.gradient_penalty = penalty;
         d.config.prior_std = Some(sigma);
         d.update_norm(&ao, &aa);
         d.update_norm(&eo, &ea);
@@ -291,12 +296,61 @@ fn grad_log_posterior_matches_finite_differences() {
                 worst = worst.max(err);
                 assert!(
                     err < 1e-6,
-                    "{likelihood:?} class_means={class_means} particle {k} coord {i}: fd {fd} vs {}",
+                    "{likelihood:?} class_means={class_means} penalty={penalty:?} particle {k} coord {i}: fd {fd} vs {}",
                     grads[k][i]
                 );
             }
         }
-        println!("{likelihood:?} class_means={class_means}: worst relative error {worst:.2e}");
+        println!("{likelihood:?} class_means={class_means} penalty={penalty:?}: worst relative error {worst:.2e}");
+    }
+}
+
+/// The gradient penalty, where agent and expert pairs coincide so that every point between
+/// them is the pair itself: the objective falls by λ·n·mean_i (‖∇ₓ l_k(x_i)‖ − 1)² for each
+/// particle, with the input gradient taken by finite differences of the logits.
+#[test]
+fn gradient_penalty_is_the_input_gradients_distance_from_unit_norm() {
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let (obs, act) = blob(10, 0.2, &mut rng);
+    let segments = vec![(0..10).collect::<Vec<_>>()];
+    let pairs = Pairs::new(&obs, &act, &segments);
+    let lambda = 2.5;
+    let mut d = disc(3, Likelihood::Surrogate, 0.0);
+    // An identity normaliser (std = sqrt(var + 1e-8) = 1), so raw and normalised gradients agree.
+    d.norm.mean = vec![0.0; 5];
+    d.norm.var = vec![1.0 - 1e-8; 5];
+    let plain = zoo::nn::to_f64(&d.objective(&pairs, &pairs).unwrap().0).unwrap();
+    d.config.gradient_penalty = Some(lambda);
+    let penalised = zoo::nn::to_f64(&d.objective(&pairs, &pairs).unwrap().0).unwrap();
+    let h = 1e-6;
+    let mut penalty = [0.0; 3];
+    for i in 0..10 {
+        let mut grad = [[0.0; 5]; 3];
+        for j in 0..5 {
+            let at = |delta: f64| {
+                let (mut o, mut a) = (obs[i * 3..i * 3 + 3].to_vec(), act[i * 2..i * 2 + 2].to_vec());
+                if j < 3 {
+                    o[j] += delta
+                } else {
+                    a[j - 3] += delta
+                }
+                d.particle_logits(&o, &a).unwrap()
+            };
+            let (plus, minus) = (at(h), at(-h));
+            for k in 0..3 {
+                grad[k][j] = (plus[k] - minus[k]) / (2.0 * h);
+            }
+        }
+        for k in 0..3 {
+            let norm = grad[k].iter().map(|g| g * g).sum::<f64>().sqrt();
+            penalty[k] += (norm - 1.0).powi(2) / 10.0;
+        }
+    }
+    for k in 0..3 {
+        let expected = plain[k] - lambda * 10.0 * penalty[k];
+        println!("particle {k}: penalty {:.6}, objective {:.6} vs {:.6}", penalty[k], penalised[k], expected);
+        assert!(penalty[k] > 1e-3, "a penalty this small would not tell anything: {}", penalty[k]);
+        assert!((penalised[k] - expected).abs() < 1e-6 * (1.0 + expected.abs()), "{} vs {expected}", penalised[k]);
     }
 }
 

@@ -455,6 +455,47 @@ fn resume_refuses_flags_that_contradict_the_run_and_takes_the_rest_from_its_chec
     }
 }
 
+/// The off-policy settings are a resumed run's too: --reward, --disc-every, --disc-lr and
+/// --gradient-penalty that disagree with it are refused, changing nothing; a λ that is not a
+/// finite non-negative number is refused before a folder is made.
+#[test]
+fn offpolicy_resume_refuses_settings_that_contradict_the_run() {
+    let run = common::fresh_dir("safety", "contradict-offpolicy");
+    let dir = run.to_str().unwrap();
+    // 300 steps: under the preset's learning_starts, so no update runs and it takes a moment.
+    let start = ["train", "--algo", "bgail-sac", "--steps", "300", "--workers", "1", "--out", dir];
+    let out = zoo_cmd(&[&start[..], &["--gradient-penalty", "10", "--disc-every", "2"]].concat()).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let before = snapshot(&run);
+    let contradictions: [(&[&str], &str); 4] = [
+        (&["--gradient-penalty", "5"], "--gradient-penalty 5 contradicts the run"),
+        (&["--reward", "cost"], "--reward cost contradicts the run"),
+        (&["--disc-every", "4"], "--disc-every 4 contradicts the run"),
+        (&["--disc-lr", "0.01"], "--disc-lr 0.01 contradicts the run"),
+    ];
+    for (flags, expected) in contradictions {
+        let args = [&["train", "--out", dir, "--resume", "--steps", "600"][..], flags].concat();
+        let out = zoo_cmd(&args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{flags:?}: {stderr}");
+        assert!(stderr.contains(expected), "{flags:?}: {stderr}");
+        assert_eq!(snapshot(&run), before, "{flags:?} changed the folder");
+    }
+    let out =
+        zoo_cmd(&["train", "--out", dir, "--resume", "--steps", "600", "--gradient-penalty", "10"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for bad in ["nan", "-1", "inf"] {
+        let fresh = common::fresh_dir("safety", &format!("bad-penalty-{bad}"));
+        let f = fresh.to_str().unwrap();
+        let flag = format!("--gradient-penalty={bad}");
+        let args = ["train", "--algo", "bgail-sac", "--steps", "300", "--out", f, &flag];
+        let out = zoo_cmd(&args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && stderr.contains("--gradient-penalty must be a finite"), "{bad}: {stderr}");
+        assert!(!fresh.exists() || std::fs::read_dir(&fresh).unwrap().next().is_none(), "{bad} left a run behind");
+    }
+}
+
 /// systemd stops a unit by killing its main process, then signalling the rest of the cgroup.
 /// The cell learns of its grid's death first (the kernel's death signal), then gets SIGTERM a
 /// moment later: one request, so it finishes its iteration and checkpoints it.

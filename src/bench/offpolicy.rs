@@ -23,6 +23,9 @@ pub struct OffPolicyBench {
     pub update_ms: f64,
     /// One SVGD step of the particles on 256 replay pairs against 256 expert pairs, in ms.
     pub disc_step_ms: f64,
+    /// The same step with the gradient penalty asked for, timed alternately with the plain one.
+    pub penalised_disc_step_ms: Option<f64>,
+    pub gradient_penalty: Option<f64>,
     /// Env steps per second of the whole loop (each step followed by its updates).
     pub loop_steps_per_s: f64,
     /// CPU seconds of the loop per 1000 env steps (one thread: the loop has no other).
@@ -38,6 +41,7 @@ pub fn bench_offpolicy(
     demos: &Demonstrations,
     algo: Algo,
     steps: usize,
+    gradient_penalty: Option<f64>,
 ) -> Result<OffPolicyBench> {
     let spec = task.spec();
     let mut config = crate::preset::preset(spec.id).offpolicy_config(algo);
@@ -59,14 +63,28 @@ pub fn bench_offpolicy(
         trainer.sac_rng = rng;
         update_times.push(start.elapsed().as_secs_f64());
     }
-    let mut disc_times = Vec::new();
+    let (mut disc_times, mut penalised_times) = (Vec::new(), Vec::new());
+    let set_penalty = |trainer: &mut OffPolicyTrainer, lambda: Option<f64>| {
+        if let Some(disc) = trainer.disc.as_mut() {
+            disc.config.gradient_penalty = lambda;
+        }
+    };
     if particles > 0 {
         for _ in 0..100 {
+            set_penalty(&mut trainer, None);
             let (r, s) = time(|| trainer.discriminator_step());
             r?;
             disc_times.push(s);
+            if gradient_penalty.is_some() {
+                set_penalty(&mut trainer, gradient_penalty);
+                let (r, s) = time(|| trainer.discriminator_step());
+                r?;
+                penalised_times.push(s);
+            }
         }
     }
+    // The loop below runs as the preset would, without the penalty.
+    set_penalty(&mut trainer, None);
     trainer.trace = Some(Vec::new());
     let (wall_start, cpu_start) = (std::time::Instant::now(), thread_cpu_seconds());
     for _ in 0..steps {
@@ -84,6 +102,8 @@ pub fn bench_offpolicy(
         particles,
         update_ms: 1e3 * median(update_times),
         disc_step_ms: if disc_times.is_empty() { 0.0 } else { 1e3 * median(disc_times) },
+        penalised_disc_step_ms: (!penalised_times.is_empty()).then(|| 1e3 * median(penalised_times)),
+        gradient_penalty,
         loop_steps_per_s: steps as f64 / wall,
         cpu_s_per_1000_steps: cpu * per_1000,
         physics_s_per_1000_steps: physics_s * per_1000,

@@ -40,6 +40,9 @@ pub struct BenchOffPolicyArgs {
     /// Env steps of the loop to time.
     #[arg(long, default_value_t = 1000)]
     steps: usize,
+    /// Also time the SVGD step with a gradient penalty of this λ, alternately with the plain one.
+    #[arg(long)]
+    gradient_penalty: Option<f64>,
     #[arg(long)]
     json: bool,
 }
@@ -156,13 +159,19 @@ fn offpolicy(args: BenchOffPolicyArgs) -> Result<ExitCode> {
     anyhow::ensure!(args.algo.is_off_policy() && args.algo != Algo::ExpertSac, "--algo must be bgail-sac or gail-sac");
     anyhow::ensure!(args.steps >= 1, "--steps must be at least 1");
     let demos = zoo::imitation::recipe::load_or_rebuild(&shipped_demos(task.spec().name), task.spec().id)?;
-    let b = zoo::bench::offpolicy::bench_offpolicy(task, &demos, args.algo, args.steps)?;
+    if let Some(lambda) = args.gradient_penalty {
+        anyhow::ensure!(lambda.is_finite() && lambda >= 0.0, "--gradient-penalty must be a finite λ ≥ 0, got {lambda}");
+    }
+    let b = zoo::bench::offpolicy::bench_offpolicy(task, &demos, args.algo, args.steps, args.gradient_penalty)?;
     println!("{} {} (K = {}), median of 100 of each update, {} loop steps:", b.env, b.algo, b.particles, args.steps);
     println!(
         "  SAC gradient step  {:>8.2} ms  (critics, actor, temperature and targets on 256 rows, with their rewards)",
         b.update_ms
     );
     println!("  SVGD step          {:>8.2} ms  (256 replay pairs against 256 expert pairs)", b.disc_step_ms);
+    if let (Some(ms), Some(lambda)) = (b.penalised_disc_step_ms, b.gradient_penalty) {
+        println!("  with the penalty   {ms:>8.2} ms  (λ = {lambda}; {:.2}x the plain step)", ms / b.disc_step_ms);
+    }
     println!(
         "  whole loop         {:>8.1} env steps/s; CPU {:.3} s per 1000 steps ({:.1}x the bare physics of those steps, {:.3} s)",
         b.loop_steps_per_s, b.cpu_s_per_1000_steps, b.cpu_ratio_to_physics, b.physics_s_per_1000_steps

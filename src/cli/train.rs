@@ -88,6 +88,10 @@ pub struct TrainArgs {
     /// Off-policy: the particles' Adam learning rate (default: the preset's).
     #[arg(long)]
     disc_lr: Option<f64>,
+    /// Off-policy: λ of a gradient penalty on each particle's logit at points between agent and
+    /// expert pairs (DAC uses 10; default: the preset's, none).
+    #[arg(long)]
+    gradient_penalty: Option<f64>,
 }
 
 /// What a resumed run records of itself: its checkpoint's metadata.
@@ -355,6 +359,30 @@ fn run_offpolicy(args: &TrainArgs, dir: RunDir, algo: Algo) -> Result<ExitCode> 
             {
                 contradictions.push(("--particles", k.to_string(), config.disc.particles.to_string()));
             }
+            if let Some(r) = args.reward
+                && r != config.reward
+            {
+                let name = |r: zoo::imitation::offpolicy::RewardForm| {
+                    clap::ValueEnum::to_possible_value(&r).map_or(format!("{r:?}"), |v| v.get_name().to_string())
+                };
+                contradictions.push(("--reward", name(r), name(config.reward)));
+            }
+            if let Some(n) = args.disc_every
+                && n != config.disc_every
+            {
+                contradictions.push(("--disc-every", n.to_string(), config.disc_every.to_string()));
+            }
+            if let Some(lr) = args.disc_lr
+                && lr != config.disc.lr
+            {
+                contradictions.push(("--disc-lr", lr.to_string(), config.disc.lr.to_string()));
+            }
+            if let Some(lambda) = args.gradient_penalty
+                && Some(lambda) != config.disc.gradient_penalty
+            {
+                let run = config.disc.gradient_penalty.map_or("without one".into(), |l| l.to_string());
+                contradictions.push(("--gradient-penalty", lambda.to_string(), run));
+            }
             if let Some((flag, given, run)) = contradictions.first() {
                 bail!(
                     "{flag} {given} contradicts the run in {}, which is {run}; a resumed run keeps its own settings: \
@@ -408,6 +436,13 @@ fn run_offpolicy(args: &TrainArgs, dir: RunDir, algo: Algo) -> Result<ExitCode> 
             }
             if let Some(lr) = args.disc_lr {
                 config.disc.lr = lr;
+            }
+            if let Some(lambda) = args.gradient_penalty {
+                anyhow::ensure!(
+                    lambda.is_finite() && lambda >= 0.0,
+                    "--gradient-penalty must be a finite λ ≥ 0, got {lambda}"
+                );
+                config.disc.gradient_penalty = Some(lambda);
             }
         }
         let seed = recorded.as_ref().map_or(args.seed.unwrap_or(0), |r| r.1);

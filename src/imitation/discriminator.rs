@@ -49,6 +49,10 @@ pub struct DiscConfig {
     /// The input normaliser's std floor (absent in configs written before it existed).
     #[serde(default)]
     pub norm_floor: StdFloor,
+    /// λ of a gradient penalty on each particle's logit (Gulrajani et al. 2017, as DAC uses):
+    /// −λ E[(‖∇ₓ l(x̂)‖ − 1)²] at points x̂ between agent and expert pairs; absent is none.
+    #[serde(default)]
+    pub gradient_penalty: Option<f64>,
 }
 
 impl Default for DiscConfig {
@@ -65,6 +69,7 @@ impl Default for DiscConfig {
             prior_std: None,
             class_means: false,
             norm_floor: StdFloor::default(),
+            gradient_penalty: None,
         }
     }
 }
@@ -248,8 +253,16 @@ impl Discriminator {
         };
         // Bernoulli entropy from logits: (1 − σ(l))·l + softplus(−l), with 1 − σ(l) = e^−softplus(l).
         let entropy = (softplus(&all)?.neg()?.exp()?.mul(&all)? + softplus(&all.neg()?)?)?.mean(D::Minus1)?;
-        let objective =
+        let mut objective =
             ((sum_over(&ll_agent, agent)? + sum_over(&ll_expert, expert)?)? + (entropy * self.config.entropy_bonus)?)?;
+        if let Some(lambda) = self.config.gradient_penalty {
+            // λ weighs the penalty against a class's mean log-likelihood, as in DAC's loss; a
+            // summed likelihood carries it once per pair.
+            let per_pair = if self.config.class_means { 1.0 } else { na.min(ne) as f64 };
+            let seed = agent.obs.iter().fold(na as u64, |h, v| (h ^ v.to_bits()).wrapping_mul(0x100_0000_01b3));
+            let penalty = self.gradient_penalty(&inputs.narrow(0, 0, na)?, &inputs.narrow(0, na, ne)?, seed)?;
+            objective = (objective - (penalty * (lambda * per_pair))?)?;
+        }
 
         let bce = (ll_agent.sum_all()?.neg()?.to_dtype(DType::F64)?.to_scalar::<f64>()? / na as f64
             + ll_expert.sum_all()?.neg()?.to_dtype(DType::F64)?.to_scalar::<f64>()? / ne as f64)
@@ -262,6 +275,26 @@ impl Discriminator {
             bandwidth: 0.0,
         };
         Ok((objective, stats))
+    }
+
+    /// Each particle's E[(‖∇ₓ l(x̂)‖ − 1)²], `[K]`, at x̂ = ε a + (1 − ε) e for the i-th agent
+    /// and expert rows (normalised), ε uniform per row from a stream seeded by the agent batch's
+    /// content, so that a resumed run draws the same ε without any state of its own. It goes
+    /// through candle's own ops, which are differentiable twice.
+    fn gradient_penalty(&self, agent: &Tensor, expert: &Tensor, seed: u64) -> Result<Tensor> {
+        let n = agent.dim(0)?.min(expert.dim(0)?);
+        let (a, e) = (agent.narrow(0, 0, n)?, expert.narrow(0, 0, n)?);
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
+        let eps: Vec<f64> = (0..n).map(|_| rng.random_range(0.0..1.0)).collect();
+        let eps = matrix(&eps, n, 1, a.dtype())?;
+        let mixed = (a.broadcast_mul(&eps)? + e.broadcast_mul(&(eps.affine(-1.0, 1.0))?)?)?;
+        let d = mixed.dim(1)?;
+        let x = candle_core::Var::from_tensor(&mixed.unsqueeze(0)?.broadcast_as((self.k(), n, d))?.contiguous()?)?;
+        let logits = self.nets.forward_each(x.as_tensor())?;
+        let grads = logits.sum_all()?.backward()?;
+        let g = grads.get(x.as_tensor()).ok_or_else(|| candle_core::Error::Msg("no input gradient".into()))?;
+        let norm = (g.sqr()?.sum(D::Minus1)? + 1e-12)?.sqrt()?;
+        (norm - 1.0)?.sqr()?.mean(D::Minus1)
     }
 
     /// ∇ log p(φ_k | data) for each particle: the likelihood's gradient plus the prior's.

@@ -129,7 +129,15 @@ impl StackedMlp {
     /// the reference the fused op is checked and benchmarked against.
     fn forward_shared_unfused(&self, x: &Tensor) -> Result<Tensor> {
         let (b, _) = x.dims2()?;
-        let mut h = x.unsqueeze(0)?.broadcast_as((self.k, b, self.sizes[0]))?.contiguous()?;
+        self.forward_each(&x.unsqueeze(0)?.broadcast_as((self.k, b, self.sizes[0]))?.contiguous()?)
+    }
+
+    /// Each particle on rows of its own, `x` `[K, B, in]` → `[K, B, out]`, from candle's own ops
+    /// (tanh only), so that it can be differentiated twice: a gradient penalty needs the
+    /// gradient of each particle's input gradient.
+    pub fn forward_each(&self, x: &Tensor) -> Result<Tensor> {
+        assert_eq!(self.activation, Activation::Tanh, "the candle-op path is the particles' (tanh)");
+        let mut h = x.clone();
         let mut offset = 0;
         let layers = self.sizes.len() - 1;
         for (i, w) in self.sizes.windows(2).enumerate() {
