@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Args;
 
 #[derive(Args)]
@@ -18,6 +18,12 @@ pub struct ReportArgs {
 
 pub fn run(args: ReportArgs) -> Result<ExitCode> {
     let out = args.out.unwrap_or_else(|| args.results.clone());
+    anyhow::ensure!(
+        args.results.is_dir(),
+        "{} is not a results folder: pass the one `zoo experiment --results` wrote",
+        args.results.display()
+    );
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     for path in zoo::experiment::report::write_report(&args.results, &out)? {
         println!("wrote {}", path.display());
     }
