@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
-"""The table of checkpoints/README.md: every shipped imitation policy, with the run it came from,
-its 50-episode return (the run's own evaluation, and a re-evaluation on another seed) and ratio
-to the expert, its size, and the commands that evaluate, serve and render it.
+"""Writes checkpoints/README.md: every shipped imitation policy, with the run it came from, its
+50-episode return (the run's own evaluation, and a re-evaluation on another seed) and ratio to
+the expert, its size, and the commands that evaluate, serve and render it.
 
     python3 scripts/shelf-table.py [NEW_EVAL_SEED]     (standard library only; needs target/release/zoo)
 
@@ -46,6 +46,34 @@ for task, env_id in TASKS:
             f"({recorded['mean'] / expert['mean']:.2f}×) | {again['mean']:.2f} ± {again['std']:.2f} "
             f"({again['mean'] / expert['mean']:.2f}×) | {size:.1f} MB |"
         )
-print(f"| task | algorithm | protocol and run | 50 episodes (its run's evaluation) | 50 episodes from seed {seed} | size |")
-print("|---|---|---|---|---|---|")
-print("\n".join(rows))
+HEADER = """# Shipped models
+
+Each imitation policy here is the median run of its task and algorithm under Figure 2's protocol
+(the middle of 5 seeds, 3 on Ant, by the 50-episode evaluation at the end of the run), trained from the 25 (Humanoid: 240) expert trajectories in `experts/`. Its run folder
+holds its learning curve (`metrics.csv`) and the 50-episode evaluation it shipped with
+(`eval.json`); the re-evaluation from another seed checks that the file still plays as recorded.
+Ratios are to zoo's expert on the same 50-episode evaluation (`results/<task>/expert.json`).
+The experts themselves are in `experts/<task>.safetensors`.
+
+Made by `python3 scripts/shelf-table.py`, which re-evaluates every checkpoint.
+
+"""
+
+COMMANDS = """
+Every model is used the same way; for example Hopper's BGAIL:
+
+```sh
+zoo eval --checkpoint checkpoints/hopper-bgail.safetensors --episodes 50       # 50 deterministic episodes
+zoo serve                                                                      # serves every model here: GET /models, POST /act, POST /cost
+curl -s localhost:8080/act -d '{"model": "hopper-bgail", "obs": [[1.25, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]], "deterministic": true}'
+zoo render --checkpoint checkpoints/hopper-bgail.safetensors --out hopper.gif  # MuJoCo's renderer, headless (EGL)
+```
+
+The request and response shapes are in [docs/http.md](../docs/http.md).
+"""
+
+table = [f"| task | algorithm | protocol and run | 50 episodes (its run's evaluation) | 50 episodes from seed {seed} | size |",
+         "|---|---|---|---|---|---|"] + rows
+with open(os.path.join(ROOT, "checkpoints", "README.md"), "w") as f:
+    f.write(HEADER + "\n".join(table) + "\n" + COMMANDS)
+print(f"checkpoints/README.md: {len(rows)} models")

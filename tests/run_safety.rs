@@ -456,8 +456,8 @@ fn resume_refuses_flags_that_contradict_the_run_and_takes_the_rest_from_its_chec
 }
 
 /// The off-policy settings are a resumed run's too: --reward, --disc-every, --disc-lr and
-/// --gradient-penalty that disagree with it are refused, changing nothing; a λ that is not a
-/// finite non-negative number is refused before a folder is made.
+/// --gradient-penalty that disagree with it (0, no penalty, included) are refused, changing
+/// nothing; a λ that is not a finite non-negative number is refused before a folder is made.
 #[test]
 fn offpolicy_resume_refuses_settings_that_contradict_the_run() {
     let run = common::fresh_dir("safety", "contradict-offpolicy");
@@ -467,8 +467,9 @@ fn offpolicy_resume_refuses_settings_that_contradict_the_run() {
     let out = zoo_cmd(&[&start[..], &["--gradient-penalty", "10", "--disc-every", "2"]].concat()).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let before = snapshot(&run);
-    let contradictions: [(&[&str], &str); 4] = [
+    let contradictions: [(&[&str], &str); 5] = [
         (&["--gradient-penalty", "5"], "--gradient-penalty 5 contradicts the run"),
+        (&["--gradient-penalty", "0"], "--gradient-penalty 0 contradicts the run"),
         (&["--reward", "cost"], "--reward cost contradicts the run"),
         (&["--disc-every", "4"], "--disc-every 4 contradicts the run"),
         (&["--disc-lr", "0.01"], "--disc-lr 0.01 contradicts the run"),
