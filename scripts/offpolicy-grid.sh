@@ -17,7 +17,8 @@ grid() {
   local env=$1
   shift
   local steps
-  steps=$(grep -A30 '^\[bgail-sac\]' "models/$env.toml" | awk -F' = ' '/^total_steps/ {print $2; exit}')
+  steps=$(awk -F' = ' '/^\[/ {in_section = ($0 == "[bgail-sac]")} in_section && /^total_steps/ {print $2; exit}' "models/$env.toml")
+  [ -n "$steps" ] || { echo "error: models/$env.toml's [bgail-sac] has no total_steps" >&2; exit 1; }
   nice -n 19 "$bin" experiment --env "$env" --algo bgail-sac,gail-sac --steps "$steps" --jobs "${JOBS:-1}" "$@"
 }
 for env in hopper halfcheetah walker2d ant; do grid "$env" --seeds 3; done

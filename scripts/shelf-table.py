@@ -49,9 +49,10 @@ for task, env_id in TASKS:
 HEADER = """# Shipped models
 
 Each imitation policy here is the median run of its task and algorithm under Figure 2's protocol
-(the middle of 5 seeds, 3 on Ant, by the 50-episode evaluation at the end of the run), trained from the 25 (Humanoid: 240) expert trajectories in `experts/`. Its run folder
-holds its learning curve (`metrics.csv`) and the 50-episode evaluation it shipped with
-(`eval.json`); the re-evaluation from another seed checks that the file still plays as recorded.
+(the middle of 5 seeds, 3 on Ant, by the 50-episode evaluation at the end of the run), trained
+from the 25 (Humanoid: 240) expert trajectories in `experts/`. Its run folder holds its learning
+curve (`metrics.csv`) and the 50-episode evaluation it shipped with (`eval.json`); the
+re-evaluation from another seed checks that the file still plays as recorded.
 Ratios are to zoo's expert on the same 50-episode evaluation (`results/<task>/expert.json`).
 The experts themselves are in `experts/<task>.safetensors`.
 
@@ -60,7 +61,8 @@ Made by `python3 scripts/shelf-table.py`, which re-evaluates every checkpoint.
 """
 
 COMMANDS = """
-Every model is used the same way; for example Hopper's BGAIL:
+Every model is used the same way (its name is the file's, without `.safetensors`); for example
+Hopper's BGAIL:
 
 ```sh
 zoo eval --checkpoint checkpoints/hopper-bgail.safetensors --episodes 50       # 50 deterministic episodes

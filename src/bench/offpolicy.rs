@@ -23,7 +23,8 @@ pub struct OffPolicyBench {
     pub update_ms: f64,
     /// One SVGD step of the particles on 256 replay pairs against 256 expert pairs, in ms.
     pub disc_step_ms: f64,
-    /// The same step with the gradient penalty asked for, timed alternately with the plain one.
+    /// The same step with the gradient penalty (the preset's or the one asked for), timed
+    /// alternately with the plain one.
     pub penalised_disc_step_ms: Option<f64>,
     pub gradient_penalty: Option<f64>,
     /// Env steps per second of the whole loop (each step followed by its updates).
@@ -48,6 +49,11 @@ pub fn bench_offpolicy(
     config.sac.learning_starts = 1000;
     config.total_steps = usize::MAX;
     let particles = config.disc.particles;
+    // The preset's penalty, unless the caller names one (0: none).
+    let penalty = match gradient_penalty {
+        Some(lambda) => (lambda > 0.0).then_some(lambda),
+        None => config.disc.gradient_penalty,
+    };
     let mut trainer = OffPolicyTrainer::new(task, Some(demos), config, 0, None)?;
     let mut stats = OffPolicyStats::default();
     // Random steps to fill the buffer, then a few hundred updated ones to settle.
@@ -75,16 +81,16 @@ pub fn bench_offpolicy(
             let (r, s) = time(|| trainer.discriminator_step());
             r?;
             disc_times.push(s);
-            if gradient_penalty.is_some() {
-                set_penalty(&mut trainer, gradient_penalty);
+            if penalty.is_some() {
+                set_penalty(&mut trainer, penalty);
                 let (r, s) = time(|| trainer.discriminator_step());
                 r?;
                 penalised_times.push(s);
             }
         }
     }
-    // The loop below runs as the preset would, without the penalty.
-    set_penalty(&mut trainer, None);
+    // The loop below runs as training would, with the penalty.
+    set_penalty(&mut trainer, penalty);
     trainer.trace = Some(Vec::new());
     let (wall_start, cpu_start) = (std::time::Instant::now(), thread_cpu_seconds());
     for _ in 0..steps {
@@ -103,7 +109,7 @@ pub fn bench_offpolicy(
         update_ms: 1e3 * median(update_times),
         disc_step_ms: if disc_times.is_empty() { 0.0 } else { 1e3 * median(disc_times) },
         penalised_disc_step_ms: (!penalised_times.is_empty()).then(|| 1e3 * median(penalised_times)),
-        gradient_penalty,
+        gradient_penalty: penalty,
         loop_steps_per_s: steps as f64 / wall,
         cpu_s_per_1000_steps: cpu * per_1000,
         physics_s_per_1000_steps: physics_s * per_1000,

@@ -40,7 +40,8 @@ pub struct BenchOffPolicyArgs {
     /// Env steps of the loop to time.
     #[arg(long, default_value_t = 1000)]
     steps: usize,
-    /// Also time the SVGD step with a gradient penalty of this λ, alternately with the plain one.
+    /// The gradient penalty's λ (default: the preset's; 0: none). The SVGD step is timed with it,
+    /// alternately with the plain one, and the loop runs with it.
     #[arg(long)]
     gradient_penalty: Option<f64>,
     #[arg(long)]
