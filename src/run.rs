@@ -329,16 +329,31 @@ pub fn last_path(dir: &Path) -> PathBuf {
     dir.join("last.safetensors")
 }
 
-/// Drops metric rows past `iteration`, so a resumed run continues the file cleanly.
+/// Drops metric rows past `iteration`, so a resumed run continues the file cleanly. Refuses a
+/// file that lacks rows the checkpoint has been through (one replaced or restored while the run
+/// appended to it): resuming would leave a gap in the learning curve for good.
 pub fn truncate_metrics(path: &Path, iteration: usize, header: &str) -> Result<()> {
     let text = std::fs::read_to_string(path).unwrap_or_else(|_| format!("{header}\n"));
     let mut kept: Vec<&str> = Vec::new();
+    let mut rows: Vec<usize> = Vec::new();
     for (i, line) in text.lines().enumerate() {
-        let keep =
-            i == 0 || line.split(',').next().and_then(|v| v.parse::<usize>().ok()).is_some_and(|it| it <= iteration);
+        let row = line.split(',').next().and_then(|v| v.parse::<usize>().ok());
+        let keep = i == 0 || row.is_some_and(|it| it <= iteration);
         if keep {
             kept.push(line);
+            rows.extend(row.filter(|_| i > 0));
         }
+    }
+    if rows.iter().copied().ne(1..=iteration) {
+        let first_missing = (1..=iteration).zip(rows.iter().copied().chain(std::iter::repeat(0))).find(|(a, b)| a != b);
+        anyhow::bail!(
+            "{} holds {} rows for the {iteration} iterations its checkpoint has run (the first missing or out of place \
+             is iteration {}): was it replaced or restored while the run was writing it? Put the missing rows back, \
+             or start the run again with --overwrite",
+            path.display(),
+            rows.len(),
+            first_missing.map_or(iteration, |(a, _)| a)
+        );
     }
     crate::checkpoint::write_atomic(path, (kept.join("\n") + "\n").as_bytes())?;
     Ok(())

@@ -681,3 +681,24 @@ fn an_expert_resumed_ends_bit_identical_to_one_never_stopped() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--seed 5 contradicts the run"));
 }
+
+/// A metrics.csv that lost rows the checkpoint has run through (replaced or restored under a
+/// running cell) is refused on resume, naming the first missing iteration, and nothing changes:
+/// resuming would leave the gap in the learning curve for good.
+#[test]
+fn resume_refuses_metrics_that_lack_rows_the_checkpoint_has_run() {
+    let run = common::fresh_dir("safety", "metrics-gap");
+    let dir = run.to_str().unwrap();
+    let out = zoo_cmd(&["train", "--algo", "gail", "--iters", "12", "--workers", "1", "--out", dir]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let metrics = run.join("metrics.csv");
+    let text = std::fs::read_to_string(&metrics).unwrap();
+    let cut: String = text.lines().take(6).map(|l| format!("{l}\n")).collect();
+    std::fs::write(&metrics, cut).unwrap();
+    let before = snapshot(&run);
+    let out = zoo_cmd(&["train", "--out", dir, "--resume", "--iters", "14"]).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("holds 5 rows for the 12 iterations") && stderr.contains("is iteration 6"), "{stderr}");
+    assert_eq!(snapshot(&run), before, "the refused resume changed the folder");
+}
