@@ -51,7 +51,7 @@ pub fn bench_offpolicy(
     let particles = config.disc.particles;
     // The preset's penalty, unless the caller names one (0: none).
     let penalty = match gradient_penalty {
-        Some(lambda) => (lambda > 0.0).then_some(lambda),
+        Some(lambda) => crate::imitation::discriminator::gradient_penalty_from_flag(lambda)?,
         None => config.disc.gradient_penalty,
     };
     let mut trainer = OffPolicyTrainer::new(task, Some(demos), config, 0, None)?;

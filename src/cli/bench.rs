@@ -160,9 +160,6 @@ fn offpolicy(args: BenchOffPolicyArgs) -> Result<ExitCode> {
     anyhow::ensure!(args.algo.is_off_policy() && args.algo != Algo::ExpertSac, "--algo must be bgail-sac or gail-sac");
     anyhow::ensure!(args.steps >= 1, "--steps must be at least 1");
     let demos = zoo::imitation::recipe::load_or_rebuild(&shipped_demos(task.spec().name), task.spec().id)?;
-    if let Some(lambda) = args.gradient_penalty {
-        anyhow::ensure!(lambda.is_finite() && lambda >= 0.0, "--gradient-penalty must be a finite λ ≥ 0, got {lambda}");
-    }
     let b = zoo::bench::offpolicy::bench_offpolicy(task, &demos, args.algo, args.steps, args.gradient_penalty)?;
     println!("{} {} (K = {}), median of 100 of each update, {} loop steps:", b.env, b.algo, b.particles, args.steps);
     println!(

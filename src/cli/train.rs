@@ -10,7 +10,7 @@ use super::{run_dir, shipped_demos};
 use zoo::checkpoint::Checkpoint;
 use zoo::envs;
 use zoo::imitation::Demonstrations;
-use zoo::imitation::discriminator::Likelihood;
+use zoo::imitation::discriminator::{Likelihood, gradient_penalty_from_flag};
 use zoo::imitation::trainer::{Algo, ImitationConfig, TrainOptions};
 use zoo::run::RunDir;
 
@@ -378,7 +378,7 @@ fn run_offpolicy(args: &TrainArgs, dir: RunDir, algo: Algo) -> Result<ExitCode> 
                 contradictions.push(("--disc-lr", lr.to_string(), config.disc.lr.to_string()));
             }
             if let Some(lambda) = args.gradient_penalty
-                && penalty_from_flag(lambda) != config.disc.gradient_penalty
+                && gradient_penalty_from_flag(lambda)? != config.disc.gradient_penalty
             {
                 let run = config.disc.gradient_penalty.map_or("without one".into(), |l| l.to_string());
                 contradictions.push(("--gradient-penalty", lambda.to_string(), run));
@@ -438,11 +438,7 @@ fn run_offpolicy(args: &TrainArgs, dir: RunDir, algo: Algo) -> Result<ExitCode> 
                 config.disc.lr = lr;
             }
             if let Some(lambda) = args.gradient_penalty {
-                anyhow::ensure!(
-                    lambda.is_finite() && lambda >= 0.0,
-                    "--gradient-penalty must be a finite λ ≥ 0, got {lambda}"
-                );
-                config.disc.gradient_penalty = penalty_from_flag(lambda);
+                config.disc.gradient_penalty = gradient_penalty_from_flag(lambda)?;
             }
         }
         let seed = recorded.as_ref().map_or(args.seed.unwrap_or(0), |r| r.1);
@@ -458,10 +454,4 @@ fn run_offpolicy(args: &TrainArgs, dir: RunDir, algo: Algo) -> Result<ExitCode> 
     let last = train_offpolicy(dir, task, Some(&demos), config, seed, Some(source), true, None)?;
     println!("{} on {}: {}", algo.name(), task.spec().id, last.display());
     Ok(ExitCode::SUCCESS)
-}
-
-/// `--gradient-penalty λ` as the discriminator's setting: λ = 0 is no penalty at all, so that it
-/// costs nothing rather than computing a term it then multiplies by zero.
-fn penalty_from_flag(lambda: f64) -> Option<f64> {
-    (lambda > 0.0).then_some(lambda)
 }

@@ -389,3 +389,10 @@ impl Discriminator {
         Ok(disc)
     }
 }
+
+/// The setting a `--gradient-penalty λ` flag asks for: λ must be finite and ≥ 0, and λ = 0 is no
+/// penalty at all, so that it costs nothing rather than computing a term multiplied by zero.
+pub fn gradient_penalty_from_flag(lambda: f64) -> anyhow::Result<Option<f64>> {
+    anyhow::ensure!(lambda.is_finite() && lambda >= 0.0, "--gradient-penalty must be a finite λ ≥ 0, got {lambda}");
+    Ok((lambda > 0.0).then_some(lambda))
+}
