@@ -199,9 +199,14 @@ mod ours {
     const CRATE_MR: usize = 24;
     const CRATE_NR: usize = 4;
 
+    /// How deep a slice of a depth block the tiles sweep at a time.
+    const SLICE: usize = 128;
+
     thread_local! {
         /// A strided rhs's current depth block, packed row-major.
         static PACKED: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
+        /// The accumulators of a depth block swept in slices, between slices.
+        static PARTIAL: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
     }
 
     /// Whether the crate runs this shape through the kernels we reproduce: it computes k ≤ 2 and
@@ -241,6 +246,8 @@ mod ours {
         /// Reads all lanes.
         unsafe fn load_full(p: *const f32) -> Self::V;
         unsafe fn store(p: *mut f32, m: Self::M, full: bool, v: Self::V);
+        /// Writes all lanes.
+        unsafe fn store_full(p: *mut f32, v: Self::V);
         unsafe fn fma(a: Self::V, b: Self::V, c: Self::V) -> Self::V;
         unsafe fn add(a: Self::V, b: Self::V) -> Self::V;
     }
@@ -277,6 +284,10 @@ mod ours {
         #[inline(always)]
         unsafe fn store(p: *mut f32, m: __mmask16, _full: bool, v: __m512) {
             unsafe { _mm512_mask_storeu_ps(p, m, v) }
+        }
+        #[inline(always)]
+        unsafe fn store_full(p: *mut f32, v: __m512) {
+            unsafe { _mm512_storeu_ps(p, v) }
         }
         #[inline(always)]
         unsafe fn fma(a: __m512, b: __m512, c: __m512) -> __m512 {
@@ -325,6 +336,10 @@ mod ours {
         #[inline(always)]
         unsafe fn store(p: *mut f32, m: __m256i, full: bool, v: __m256) {
             unsafe { if full { _mm256_storeu_ps(p, v) } else { _mm256_maskstore_ps(p, m, v) } }
+        }
+        #[inline(always)]
+        unsafe fn store_full(p: *mut f32, v: __m256) {
+            unsafe { _mm256_storeu_ps(p, v) }
         }
         #[inline(always)]
         unsafe fn fma(a: __m256, b: __m256, c: __m256) -> __m256 {
@@ -383,55 +398,78 @@ mod ours {
         // Taken out and put back rather than borrowed in a closure: a closure would be compiled
         // as a function of its own, without the entry point's features.
         let mut packed = PACKED.take();
+        let mut partial = PARTIAL.take();
         let padded = n.div_ceil(I::LANES) * I::LANES;
         let mut depth = 0;
         while depth < k {
             let block = kc.min(k - depth);
-            // The kernel reads rhs rows as whole vectors, so the block is copied into rows
-            // padded with zeros to a whole number of vectors (a strided rhs, a transposed
-            // weight, is gathered on the way). AVX2's masked loads would hold a register
-            // each, which its 16 cannot spare beside the accumulators. The copy is 1/m of the
-            // block's arithmetic.
-            packed.clear();
-            for kk in depth..depth + block {
-                if rhs_cs == 1 {
-                    packed.extend_from_slice(&rhs[kk * rhs_rs..kk * rhs_rs + n]);
-                } else {
-                    packed.extend((0..n).map(|j| rhs[kk * rhs_rs + j * rhs_cs]));
-                }
-                packed.resize(packed.len() + padded - n, 0.0);
+            // A deep block (a weight gradient's, whose depth is the batch) is swept in slices:
+            // every tile runs over one slice before the next is packed, so the slice's rhs
+            // rows and the tiles' lhs stay in L1 and L2 rather than a whole block of each
+            // being re-read from further out for every tile. Between slices the accumulators
+            // wait in `partial`, stored and reloaded exactly, so each output's chain of
+            // multiply-adds over the block is the one an unsliced sweep runs.
+            // (A single column group reads each lhs row once, so it is swept whole: slicing it
+            // only adds the accumulators' trips through memory.)
+            let slice_depth = if n > I::VECS * I::LANES { SLICE } else { block };
+            let slices = block.div_ceil(slice_depth);
+            if slices > 1 {
+                partial.resize(m * padded, 0.0);
             }
-            let (rhs_block, rhs_block_rs) = (&packed[..], padded);
-            // Rows outside, column groups inside: a tile's rows of lhs stay in L1 while it
-            // passes over the block's columns, and the padded block stays in L2 for every row.
-            // (Columns outside streamed the whole lhs once per column group, 7 times at AVX2's
-            // 16 columns and 100 outputs.)
-            let mut row = 0;
-            while row < m {
-                let rows = (m - row).min(I::ROWS);
-                for col in (0..n).step_by(I::VECS * I::LANES) {
-                    let tile = Tile {
-                        depth: block,
-                        lhs: lhs[row * lhs_rs + depth * lhs_cs..].as_ptr(),
-                        lhs_rs,
-                        lhs_cs,
-                        rhs: rhs_block[col..].as_ptr(),
-                        rhs_rs: rhs_block_rs,
-                        // SAFETY: row < m and col < n.
-                        dst: unsafe { dst.add(row * n + col) },
-                        dst_rs: n,
-                        cols: (n - col).min(I::VECS * I::LANES),
-                        first: depth == 0,
-                    };
-                    // SAFETY: the tile's reads and writes lie inside the caller's extents:
-                    // the masks stop every store at column n.
-                    unsafe { tile.run::<I>(rows) };
+            for slice in 0..slices {
+                let from = depth + slice * slice_depth;
+                let depth_here = slice_depth.min(depth + block - from);
+                // The kernel reads rhs rows as whole vectors, so the slice is copied into rows
+                // padded with zeros to a whole number of vectors (a strided rhs, a transposed
+                // weight, is gathered on the way). AVX2's masked loads would hold a register
+                // each, which its 16 cannot spare beside the accumulators. The copy is 1/m of
+                // the slice's arithmetic.
+                packed.clear();
+                for kk in from..from + depth_here {
+                    if rhs_cs == 1 {
+                        packed.extend_from_slice(&rhs[kk * rhs_rs..kk * rhs_rs + n]);
+                    } else {
+                        packed.extend((0..n).map(|j| rhs[kk * rhs_rs + j * rhs_cs]));
+                    }
+                    packed.resize(packed.len() + padded - n, 0.0);
                 }
-                row += rows;
+                // Rows outside, column groups inside: a tile's rows of lhs stay in L1 while it
+                // passes over the slice's columns, and the padded slice stays in L2 for every
+                // row. (Columns outside streamed the whole lhs once per column group, 7 times
+                // at AVX2's 16 columns and 100 outputs.)
+                let mut row = 0;
+                while row < m {
+                    let rows = (m - row).min(I::ROWS);
+                    for col in (0..n).step_by(I::VECS * I::LANES) {
+                        let tile = Tile {
+                            depth: depth_here,
+                            lhs: lhs[row * lhs_rs + from * lhs_cs..].as_ptr(),
+                            lhs_rs,
+                            lhs_cs,
+                            rhs: packed[col..].as_ptr(),
+                            rhs_rs: padded,
+                            // SAFETY: row < m and col < n.
+                            dst: unsafe { dst.add(row * n + col) },
+                            dst_rs: n,
+                            // Only dereferenced when there are slices, and then in bounds.
+                            partial: partial.as_mut_ptr().wrapping_add(row * padded + col),
+                            partial_rs: padded,
+                            cols: (n - col).min(I::VECS * I::LANES),
+                            resume: slice > 0,
+                            finish: slice + 1 == slices,
+                            first: depth == 0,
+                        };
+                        // SAFETY: the tile's reads and writes lie inside the caller's extents:
+                        // the masks stop every store at column n.
+                        unsafe { tile.run::<I>(rows) };
+                    }
+                    row += rows;
+                }
             }
             depth += block;
         }
         PACKED.set(packed);
+        PARTIAL.set(partial);
     }
 
     /// Up to `ROWS` rows by `cols` ≤ `VECS × LANES` columns of outputs, over one depth block.
@@ -444,7 +482,15 @@ mod ours {
         rhs_rs: usize,
         dst: *mut f32,
         dst_rs: usize,
+        /// Where the accumulators wait between the slices of a depth block (full vectors: its
+        /// rows are padded).
+        partial: *mut f32,
+        partial_rs: usize,
         cols: usize,
+        /// The accumulators start from `partial` (a later slice), else from +0.
+        resume: bool,
+        /// The block's last slice: the sums go to `dst`; else they wait in `partial`.
+        finish: bool,
         /// The first depth block writes the outputs; later ones add to them.
         first: bool,
     }
@@ -486,6 +532,13 @@ mod ours {
             unsafe {
                 let mask: [I::M; V] = std::array::from_fn(|v| I::mask(left(v)));
                 let mut acc = [[I::zero(); V]; R];
+                if self.resume {
+                    for (r, acc_r) in acc.iter_mut().enumerate() {
+                        for (v, acc_rv) in acc_r.iter_mut().enumerate() {
+                            *acc_rv = I::load_full(self.partial.add(r * self.partial_rs + v * I::LANES));
+                        }
+                    }
+                }
                 for kk in 0..self.depth {
                     let b_row = self.rhs.add(kk * self.rhs_rs);
                     let b: [I::V; V] = std::array::from_fn(|v| I::load_full(b_row.add(v * I::LANES)));
@@ -496,6 +549,14 @@ mod ours {
                             *acc_rv = I::fma(a, b_v, *acc_rv);
                         }
                     }
+                }
+                if !self.finish {
+                    for (r, acc_r) in acc.iter().enumerate() {
+                        for (v, &sum) in acc_r.iter().enumerate() {
+                            I::store_full(self.partial.add(r * self.partial_rs + v * I::LANES), sum);
+                        }
+                    }
+                    return;
                 }
                 for (r, acc_r) in acc.iter().enumerate() {
                     for (v, &sum) in acc_r.iter().enumerate() {
