@@ -201,6 +201,8 @@ mod ours {
 
     /// How deep a slice of a depth block the tiles sweep at a time.
     const SLICE: usize = 128;
+    /// The most accumulators (f32) a sliced sweep keeps between slices: 256 KiB, half of L2.
+    const PARTIAL_MAX: usize = 1 << 16;
 
     thread_local! {
         /// A strided rhs's current depth block, packed row-major.
@@ -409,9 +411,12 @@ mod ours {
             // being re-read from further out for every tile. Between slices the accumulators
             // wait in `partial`, stored and reloaded exactly, so each output's chain of
             // multiply-adds over the block is the one an unsliced sweep runs.
-            // (A single column group reads each lhs row once, so it is swept whole: slicing it
-            // only adds the accumulators' trips through memory.)
-            let slice_depth = if n > I::VECS * I::LANES { SLICE } else { block };
+            // Only where the accumulators of all m rows fit in L2 (a weight gradient's m is a
+            // layer's width): a forward product's m is the batch, whose accumulators would
+            // stream through memory once per slice. And not for a single column group, which
+            // reads each lhs row once anyway.
+            let sliced = n > I::VECS * I::LANES && m * padded <= PARTIAL_MAX;
+            let slice_depth = if sliced { SLICE } else { block };
             let slices = block.div_ceil(slice_depth);
             if slices > 1 {
                 partial.resize(m * padded, 0.0);
