@@ -477,7 +477,8 @@ mod ours {
         PARTIAL.set(partial);
     }
 
-    /// Up to `ROWS` rows by `cols` ≤ `VECS × LANES` columns of outputs, over one depth block.
+    /// Up to `ROWS` rows by `cols` ≤ `VECS × LANES` columns of outputs, over one slice of a depth
+    /// block (the whole block where it is not sliced).
     struct Tile {
         depth: usize,
         lhs: *const f32,
