@@ -6,6 +6,9 @@
 #
 #   scripts/bench-anchor.sh [SITTINGS]    (default 3; run it with the machine otherwise quiet)
 #
+# With BASE=path/to/zoo, an earlier build is timed too, in every sitting right after this one,
+# so that a change can be shown not to slow the 1000-pair iteration (ratios in one sitting).
+#
 # It builds .venv-anchor (git-ignored) with the pinned packages, several GB with torch.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -23,13 +26,22 @@ make mujoco >/dev/null
 cargo build --release -q
 demos=checkpoints/experts/hopper-demos.safetensors
 per1000() { python3 -c "import json,sys; d=json.loads(sys.stdin.read().strip().splitlines()[-1]); print(d['iteration_s']/d['batch']*1000, d['cpu_s_per_1000_steps'])"; }
-declare -a anchor gail bgail gail_cpu bgail_cpu
+base=${BASE:-}
+[ -z "$base" ] || [ -x "$base" ] || { echo "BASE=$base is not an executable zoo build" >&2; exit 2; }
+declare -a anchor gail bgail gail_cpu bgail_cpu base_gail base_bgail base_gail_cpu base_bgail_cpu
 for i in $(seq "$sittings"); do
   a=$("$venv/bin/python" scripts/anchor/imitation_gail.py "$demos" 10 2>/dev/null | tail -1 |
     python3 -c "import json,sys; print(json.load(sys.stdin)['seconds_per_1000_steps'])")
   read -r g gc < <(target/release/zoo bench iteration --env hopper --algo gail --repeats 9 --json | per1000)
   read -r b bc < <(target/release/zoo bench iteration --env hopper --algo bgail --repeats 9 --json | per1000)
   anchor+=("$a"); gail+=("$g"); bgail+=("$b"); gail_cpu+=("$gc"); bgail_cpu+=("$bc")
+  if [ -n "$base" ]; then
+    read -r og ogc < <("$base" bench iteration --env hopper --algo gail --repeats 9 --json | per1000)
+    read -r ob obc < <("$base" bench iteration --env hopper --algo bgail --repeats 9 --json | per1000)
+    base_gail+=("$og"); base_bgail+=("$ob"); base_gail_cpu+=("$ogc"); base_bgail_cpu+=("$obc")
+    printf '  base build: GAIL %.3f s (CPU %.3f, this build %.3f), BGAIL %.3f s (CPU %.3f, this build %.3f)\n' \
+      "$og" "$ogc" "$gc" "$ob" "$obc" "$bc"
+  fi
   printf 'sitting %d: imitation %.3f s, zoo GAIL %.3f s (%.1fx), zoo BGAIL %.3f s (%.1fx) per 1000 steps\n' \
     "$i" "$a" "$g" "$(python3 -c "print($a/$g)")" "$b" "$(python3 -c "print($a/$b)")"
 done
@@ -45,3 +57,9 @@ echo "|---|---|---|---|"
 printf '| imitation 1.0.1 GAIL (sb3-contrib TRPO, 1 torch thread) | %.3f | 1 | |\n' "$A"
 printf '| zoo GAIL (K = 1) | %.3f | %.1fx | %.3f |\n' "$G" "$(python3 -c "print($A/$G)")" "$GC"
 printf '| zoo BGAIL (K = 5) | %.3f | %.1fx | %.3f |\n' "$B" "$(python3 -c "print($A/$B)")" "$BC"
+if [ -n "$base" ]; then
+  OG=$(median "${base_gail[@]}"); OB=$(median "${base_bgail[@]}")
+  OGC=$(median "${base_gail_cpu[@]}"); OBC=$(median "${base_bgail_cpu[@]}")
+  printf '| zoo GAIL, base build %s | %.3f | %.1fx | %.3f |\n' "$base" "$OG" "$(python3 -c "print($A/$OG)")" "$OGC"
+  printf '| zoo BGAIL, base build %s | %.3f | %.1fx | %.3f |\n' "$base" "$OB" "$(python3 -c "print($A/$OB)")" "$OBC"
+fi
