@@ -3,7 +3,9 @@
 # results/<task>/<algo>-s<seed>/ beside the on-policy cells), on one build
 # (results/offpolicy-BUILD, see scripts/grid-build.sh), JOBS cells at a time (default 1, beside
 # Table 1's grid) at the lowest priority: 3 seeds of each on Hopper and HalfCheetah, then on
-# Walker2d and Ant, then one of each on Humanoid. Each cell runs its preset's budget.
+# Walker2d and Ant, then one of each on Humanoid. On each task, two seeds of both algorithms
+# come before the third, so that K = 5 can be set against K = 1 as soon as possible. Each cell
+# runs its preset's budget.
 #
 #   scripts/offpolicy-grid.sh
 #
@@ -21,5 +23,5 @@ grid() {
   [ -n "$steps" ] || { echo "error: models/$env.toml's [bgail-sac] has no total_steps" >&2; exit 1; }
   nice -n 19 "$bin" experiment --env "$env" --algo bgail-sac,gail-sac --steps "$steps" --jobs "${JOBS:-1}" "$@"
 }
-for env in hopper halfcheetah walker2d ant; do grid "$env" --seeds 3; done
+for env in hopper halfcheetah walker2d ant; do grid "$env" --seeds 2 && grid "$env" --seeds 3; done
 grid humanoid --seeds 1
