@@ -1,0 +1,87 @@
+"""What an off-policy run's particles made of its own replay buffer: the predictive logit reward
+(1/K) sum_k l_k of the transitions pushed in windows of env steps, under a checkpoint's
+particles, beside the falls and the env's own reward in each window, and the particles' logit at
+the absorbing state and on the expert's pairs. For reading a collapse in a learning curve: a
+reward that rose where the return fell is the discriminator being fooled; a reward that fell
+with it leaves the critics.
+
+    .venv-interop/bin/python scripts/offpolicy-replay-rewards.py RUN_DIR CHECKPOINT DEMOS [FROM:TO ...]
+
+RUN_DIR holds replay.bin (the cell's own, kept beside its checkpoints while it runs, not
+committed); CHECKPOINT is one of the run's checkpoints; windows are in thousands of env steps
+(default: 50k windows). Needs numpy and safetensors. It re-implements the particles' forward
+pass (normalise and clip at 5, then tanh layers, weights stored [out, in]); the mean sigma it
+prints on the expert's pairs should be near the run's metrics.csv expert_accuracy there.
+"""
+
+import json
+import sys
+
+import numpy as np
+from safetensors import safe_open
+from safetensors.numpy import load_file
+
+CLIP = 5.0
+
+
+def particle_logits(path, x):
+    """Every particle's logit of the rows of x, [K, rows]."""
+    tensors = load_file(path)
+    with safe_open(path, "np") as f:
+        config = json.loads(f.metadata()["config"])
+    disc = config["disc"]
+    mean, var = tensors["disc_norm.mean"], tensors["disc_norm.var"]
+    if disc.get("norm_floor", "epsilon") == "epsilon":
+        std = np.sqrt(var + 1e-8)
+    else:
+        std = np.sqrt(np.maximum(var, 1e-2))
+    z = np.clip((x - mean) / std, -CLIP, CLIP)
+    layers = len(disc["hidden"]) + 1
+    out = []
+    for k in range(disc["particles"]):
+        h = z
+        for i in range(layers):
+            h = h @ tensors[f"disc.{k}.l{i}.weight"].T + tensors[f"disc.{k}.l{i}.bias"]
+            if i < layers - 1:
+                h = np.tanh(h)
+        out.append(h[:, 0])
+    return np.array(out)
+
+
+def main():
+    run, checkpoint, demos = sys.argv[1:4]
+    demo = load_file(demos)
+    obs_dim, act_dim = demo["obs"].shape[1], demo["actions"].shape[1]
+    width = obs_dim + 1  # the absorbing indicator
+    record = 2 * width + act_dim + 2
+    r = np.fromfile(f"{run}/replay.bin", dtype=np.float32).reshape(-1, record).astype(np.float64)
+    obs, act, env_reward, nxt = (r[:, :width], r[:, width:width + act_dim], r[:, width + act_dim],
+                                 r[:, width + act_dim + 1:2 * width + act_dim + 1])
+    reward = particle_logits(checkpoint, np.concatenate([obs, act], 1)).mean(0)
+
+    expert = np.concatenate([demo["obs"], np.zeros((len(demo["obs"]), 1)), demo["actions"]], 1)
+    le = particle_logits(checkpoint, expert)
+    absorbing = np.zeros((1, width + act_dim))
+    absorbing[0, obs_dim] = 1.0
+    la = particle_logits(checkpoint, absorbing)[:, 0]
+    print(f"{checkpoint}: expert pairs' mean logit {le.mean():+.3f} (mean sigma {(1 / (1 + np.exp(-le))).mean():.3f}),"
+          f" absorbing state's logit {la.mean():+.2f} (particles {np.round(la, 2).tolist()})")
+
+    windows = [tuple(float(v) * 1000 for v in w.split(":")) for w in sys.argv[4:]]
+    if not windows:
+        windows = [(a, a + 50_000) for a in range(0, len(r), 50_000)]
+    # Rows are pushes, not env steps: each fall pushes one extra (absorbing) transition.
+    step_of_row = np.cumsum(obs[:, obs_dim] == 0)
+    print("| env steps | logit reward, live pairs (p10, p90) | falls | env reward per step |")
+    print("|---|---|---|---|")
+    for a, b in windows:
+        rows = (step_of_row > a) & (step_of_row <= b)
+        live = rows & (obs[:, obs_dim] == 0)
+        falls = int((rows & (obs[:, obs_dim] == 0) & (nxt[:, obs_dim] == 1)).sum())
+        m = reward[live]
+        print(f"| {a / 1000:.0f}k-{b / 1000:.0f}k | {m.mean():+.3f} ({np.percentile(m, 10):+.2f}, {np.percentile(m, 90):+.2f})"
+              f" | {falls} | {env_reward[live].mean():.2f} |")
+
+
+if __name__ == "__main__":
+    main()
