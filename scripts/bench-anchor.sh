@@ -6,8 +6,9 @@
 #
 #   scripts/bench-anchor.sh [SITTINGS]    (default 3; run it with the machine otherwise quiet)
 #
-# With BASE=path/to/zoo, an earlier build is timed too, in every sitting right after this one,
-# so that a change can be shown not to slow the 1000-pair iteration (ratios in one sitting).
+# With BASE=path/to/zoo, an earlier build is timed too, in every sitting (after this one in odd
+# sittings, before it in even ones), so that a change can be shown not to slow the 1000-pair
+# iteration (ratios in one sitting).
 #
 # It builds .venv-anchor (git-ignored) with the pinned packages, several GB with torch.
 set -euo pipefail
@@ -32,12 +33,17 @@ declare -a anchor gail bgail gail_cpu bgail_cpu base_gail base_bgail base_gail_c
 for i in $(seq "$sittings"); do
   a=$("$venv/bin/python" scripts/anchor/imitation_gail.py "$demos" 10 2>/dev/null | tail -1 |
     python3 -c "import json,sys; print(json.load(sys.stdin)['seconds_per_1000_steps'])")
-  read -r g gc < <(target/release/zoo bench iteration --env hopper --algo gail --repeats 9 --json | per1000)
-  read -r b bc < <(target/release/zoo bench iteration --env hopper --algo bgail --repeats 9 --json | per1000)
-  anchor+=("$a"); gail+=("$g"); bgail+=("$b"); gail_cpu+=("$gc"); bgail_cpu+=("$bc")
-  if [ -n "$base" ]; then
+  time_base() {
     read -r og ogc < <("$base" bench iteration --env hopper --algo gail --repeats 9 --json | per1000)
     read -r ob obc < <("$base" bench iteration --env hopper --algo bgail --repeats 9 --json | per1000)
+  }
+  # The base goes first in even sittings, so that neither build always follows imitation.
+  [ -n "$base" ] && [ $((i % 2)) -eq 0 ] && time_base
+  read -r g gc < <(target/release/zoo bench iteration --env hopper --algo gail --repeats 9 --json | per1000)
+  read -r b bc < <(target/release/zoo bench iteration --env hopper --algo bgail --repeats 9 --json | per1000)
+  [ -n "$base" ] && [ $((i % 2)) -eq 1 ] && time_base
+  anchor+=("$a"); gail+=("$g"); bgail+=("$b"); gail_cpu+=("$gc"); bgail_cpu+=("$bc")
+  if [ -n "$base" ]; then
     base_gail+=("$og"); base_bgail+=("$ob"); base_gail_cpu+=("$ogc"); base_bgail_cpu+=("$obc")
     printf '  base build: GAIL %.3f s (CPU %.3f, this build %.3f), BGAIL %.3f s (CPU %.3f, this build %.3f)\n' \
       "$og" "$ogc" "$gc" "$ob" "$obc" "$bc"
