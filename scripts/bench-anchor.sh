@@ -27,20 +27,22 @@ make mujoco >/dev/null
 cargo build --release -q
 demos=checkpoints/experts/hopper-demos.safetensors
 per1000() { python3 -c "import json,sys; d=json.loads(sys.stdin.read().strip().splitlines()[-1]); print(d['iteration_s']/d['batch']*1000, d['cpu_s_per_1000_steps'])"; }
+# Wall and CPU seconds per 1000 steps of BUILD's iteration for ALGO.
+bench() { "$1" bench iteration --env hopper --algo "$2" --repeats 9 --json | per1000; }
 base=${BASE:-}
 [ -z "$base" ] || [ -x "$base" ] || { echo "BASE=$base is not an executable zoo build" >&2; exit 2; }
+time_base() {
+  read -r og ogc < <(bench "$base" gail)
+  read -r ob obc < <(bench "$base" bgail)
+}
 declare -a anchor gail bgail gail_cpu bgail_cpu base_gail base_bgail base_gail_cpu base_bgail_cpu
 for i in $(seq "$sittings"); do
   a=$("$venv/bin/python" scripts/anchor/imitation_gail.py "$demos" 10 2>/dev/null | tail -1 |
     python3 -c "import json,sys; print(json.load(sys.stdin)['seconds_per_1000_steps'])")
-  time_base() {
-    read -r og ogc < <("$base" bench iteration --env hopper --algo gail --repeats 9 --json | per1000)
-    read -r ob obc < <("$base" bench iteration --env hopper --algo bgail --repeats 9 --json | per1000)
-  }
   # The base goes first in even sittings, so that neither build always follows imitation.
   [ -n "$base" ] && [ $((i % 2)) -eq 0 ] && time_base
-  read -r g gc < <(target/release/zoo bench iteration --env hopper --algo gail --repeats 9 --json | per1000)
-  read -r b bc < <(target/release/zoo bench iteration --env hopper --algo bgail --repeats 9 --json | per1000)
+  read -r g gc < <(bench target/release/zoo gail)
+  read -r b bc < <(bench target/release/zoo bgail)
   [ -n "$base" ] && [ $((i % 2)) -eq 1 ] && time_base
   anchor+=("$a"); gail+=("$g"); bgail+=("$b"); gail_cpu+=("$gc"); bgail_cpu+=("$bc")
   if [ -n "$base" ]; then

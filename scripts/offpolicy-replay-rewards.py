@@ -67,17 +67,20 @@ def main():
     print(f"{checkpoint}: expert pairs' mean logit {le.mean():+.3f} (mean sigma {(1 / (1 + np.exp(-le))).mean():.3f}),"
           f" absorbing state's logit {la.mean():+.2f} (particles {np.round(la, 2).tolist()})")
 
-    windows = [tuple(float(v) * 1000 for v in w.split(":")) for w in sys.argv[4:]]
-    if not windows:
-        windows = [(a, a + 50_000) for a in range(0, len(r), 50_000)]
     # Rows are pushes, not env steps: each fall pushes one extra (absorbing) transition.
     step_of_row = np.cumsum(obs[:, obs_dim] == 0)
+    windows = [tuple(float(v) * 1000 for v in w.split(":")) for w in sys.argv[4:]]
+    if not windows:
+        windows = [(a, a + 50_000) for a in range(0, int(step_of_row[-1]), 50_000)]
     print("| env steps | logit reward, live pairs (p10, p90) | falls | env reward per step |")
     print("|---|---|---|---|")
     for a, b in windows:
         rows = (step_of_row > a) & (step_of_row <= b)
         live = rows & (obs[:, obs_dim] == 0)
-        falls = int((rows & (obs[:, obs_dim] == 0) & (nxt[:, obs_dim] == 1)).sum())
+        if not live.any():
+            print(f"| {a / 1000:.0f}k-{b / 1000:.0f}k | no transitions | | |")
+            continue
+        falls = int((live & (nxt[:, obs_dim] == 1)).sum())
         m = reward[live]
         print(f"| {a / 1000:.0f}k-{b / 1000:.0f}k | {m.mean():+.3f} ({np.percentile(m, 10):+.2f}, {np.percentile(m, 90):+.2f})"
               f" | {falls} | {env_reward[live].mean():.2f} |")
