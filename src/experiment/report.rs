@@ -12,8 +12,15 @@ use crate::checkpoint::write_atomic;
 use crate::envs::{self, Task};
 use crate::eval::{median_by_mean, ordinal};
 
-/// The columns of the tables, in the paper's order, then the off-policy ones.
+/// Every algorithm a run folder can hold, in the paper's order, then the off-policy ones. A
+/// curve's colour is its algorithm's place here, the same in every figure.
 pub const ALGOS: [&str; 5] = ["gail-vanilla", "gail", "bgail", "gail-sac", "bgail-sac"];
+/// The paper's columns, which both of its protocols compare.
+pub const ON_POLICY: [&str; 3] = ["gail-vanilla", "gail", "bgail"];
+/// The off-policy columns.
+pub const OFF_POLICY: [&str; 2] = ["gail-sac", "bgail-sac"];
+/// What the off-policy runs are measured against: themselves and Figure 2's tuned GAIL and BGAIL.
+const OFF_POLICY_AGAINST: [&str; 4] = ["gail", "bgail", "gail-sac", "bgail-sac"];
 
 /// A 50-trajectory evaluation (`zoo eval --json`).
 #[derive(Debug, Clone, Deserialize)]
@@ -51,12 +58,18 @@ impl TaskResults {
         runs
     }
 
-    fn algos(&self) -> Vec<&'static str> {
-        ALGOS.into_iter().filter(|a| !self.runs_of(a).is_empty()).collect()
+    /// Those of `algos` with a finished run here.
+    fn algos_run(&self, algos: &[&'static str]) -> Vec<&'static str> {
+        algos.iter().copied().filter(|a| !self.runs_of(a).is_empty()).collect()
     }
 
-    fn unfinished(&self) -> impl Iterator<Item = &Run> {
-        self.runs.iter().filter(|r| r.eval.is_none())
+    fn unfinished<'a>(&'a self, algos: &'a [&'static str]) -> impl Iterator<Item = &'a Run> {
+        self.runs.iter().filter(|r| r.eval.is_none() && algos.contains(&r.algo.as_str()))
+    }
+
+    /// The most env steps of any finished run of `algos`: their budget on this task.
+    fn budget(&self, algos: &[&'static str]) -> Option<f64> {
+        algos.iter().flat_map(|a| self.runs_of(a)).map(|r| r.env_steps).reduce(f64::max)
     }
 }
 
@@ -150,27 +163,39 @@ fn fmt_steps(steps: f64) -> String {
     if steps >= 1e6 { format!("{:.2}M", steps / 1e6) } else { format!("{:.0}k", steps / 1e3) }
 }
 
-/// A task as Table 1 and the plots name it: its id and (obs dim, act dim).
-/// Figure 2's panels: per task, each algorithm's mean deterministic return over its seeds.
-fn panels(results: &[TaskResults]) -> Vec<super::plot::Panel> {
+/// The panels of a part's figure: per task, each of `algos`' mean deterministic return over
+/// its seeds, up to `up_to` env steps where that gives the task a budget.
+fn panels(
+    results: &[&TaskResults],
+    algos: &[&'static str],
+    up_to: impl Fn(&TaskResults) -> Option<f64>,
+) -> Vec<super::plot::Panel> {
     results
         .iter()
-        .map(|t| super::plot::Panel {
-            title: title(t.task),
-            expert: expert_mean(t),
-            series: ALGOS
-                .iter()
-                .enumerate()
-                .map(|(i, algo)| {
-                    let runs = t.runs_of(algo);
-                    let curves: Vec<&[(f64, f64)]> = runs.iter().map(|r| r.curve.as_slice()).collect();
-                    (*algo, i, super::plot::mean_band(&curves))
-                })
-                .collect(),
+        .map(|t| {
+            let limit = up_to(t).unwrap_or(f64::INFINITY);
+            super::plot::Panel {
+                title: title(t.task),
+                expert: expert_mean(t),
+                series: algos
+                    .iter()
+                    .map(|algo| {
+                        let curves: Vec<Vec<(f64, f64)>> = t
+                            .runs_of(algo)
+                            .iter()
+                            .map(|r| r.curve.iter().copied().take_while(|(s, _)| *s <= limit).collect())
+                            .collect();
+                        let curves: Vec<&[(f64, f64)]> = curves.iter().map(Vec::as_slice).collect();
+                        let colour = ALGOS.iter().position(|a| a == algo).unwrap_or_default();
+                        (*algo, colour, super::plot::mean_band(&curves))
+                    })
+                    .collect(),
+            }
         })
         .collect()
 }
 
+/// A task as the tables and the plots name it: its id and (obs dim, act dim).
 pub fn title(task: &dyn Task) -> String {
     let s = task.spec();
     format!("{} ({}, {})", s.id, s.obs_dim, s.act_dim)
@@ -180,12 +205,12 @@ fn expert_mean(t: &TaskResults) -> Option<f64> {
     t.expert.as_ref().map(|e| e.mean)
 }
 
-/// Table 1: each algorithm's median run by mean return (the 3rd best of 5), its mean ± std over
+/// Table 1: each of `algos`' median run by mean return (the 3rd best of 5), its mean ± std over
 /// the evaluation's trajectories and its ratio to the expert.
-pub fn table1(results: &[TaskResults]) -> String {
+pub fn table1(results: &[&TaskResults], algos: &[&'static str]) -> String {
     let mut md = String::from("| task (obs, act) | expert |");
     let mut rule = String::from("|---|---|");
-    for algo in ALGOS {
+    for algo in algos {
         let _ = write!(md, " {algo} |");
         rule.push_str("---|");
     }
@@ -193,7 +218,7 @@ pub fn table1(results: &[TaskResults]) -> String {
     for t in results {
         let expert = t.expert.as_ref().map_or("—".into(), |e| format!("{:.2} ± {:.2}", e.mean, e.std));
         let _ = write!(md, "| {} | {expert} |", title(t.task));
-        for algo in ALGOS {
+        for algo in algos {
             let evaluated: Vec<(&Run, &EvalSummary)> =
                 t.runs_of(algo).into_iter().filter_map(|r| r.eval.as_ref().map(|e| (r, e))).collect();
             if evaluated.is_empty() {
@@ -219,13 +244,13 @@ pub fn table1(results: &[TaskResults]) -> String {
 
 /// Env steps each run needed for its deterministic return (`eval_return`) to reach
 /// `fraction` of the expert's: per seed, and the median run (∞ for one that never did).
-pub fn steps_table(results: &[TaskResults], fraction: f64) -> String {
+pub fn steps_table(results: &[&TaskResults], algos: &[&'static str], fraction: f64) -> String {
     let mut md =
         String::from("| task | algorithm | target | per seed | median run | reached |\n|---|---|---|---|---|---|\n");
     for t in results {
         let Some(expert) = expert_mean(t) else { continue };
         let target = fraction * expert;
-        for algo in t.algos() {
+        for algo in t.algos_run(algos) {
             let runs = t.runs_of(algo);
             let steps: Vec<Option<f64>> = runs.iter().map(|r| steps_to(&r.curve, target)).collect();
             let per_seed: Vec<String> = runs
@@ -248,14 +273,14 @@ pub fn steps_table(results: &[TaskResults], fraction: f64) -> String {
     md
 }
 
-/// What each algorithm's runs cost: env steps per run and wall time in all.
-pub fn compute_table(results: &[TaskResults]) -> String {
+/// What each of `algos`' runs cost: env steps per run and wall time in all.
+pub fn compute_table(results: &[&TaskResults], algos: &[&'static str]) -> String {
     let mut md = String::from(
         "| task | algorithm | runs | env steps per run | wall time per run | wall time in all |\n|---|---|---|---|---|---|\n",
     );
     let (mut all_s, mut all_runs) = (0.0, 0);
     for t in results {
-        for algo in t.algos() {
+        for algo in t.algos_run(algos) {
             let runs = t.runs_of(algo);
             let wall: f64 = runs.iter().map(|r| r.wall_s).sum();
             let steps = runs.iter().map(|r| r.env_steps).fold(0.0, f64::max);
@@ -276,39 +301,64 @@ pub fn compute_table(results: &[TaskResults]) -> String {
     md
 }
 
-/// One protocol's part of the report: its median-run table, steps to 90% of the expert, curves
-/// and compute, with `curves` (a file name in the report's folder) drawn.
-fn protocol_section(heading: &str, about: &str, results: &[TaskResults], curves: &str) -> String {
-    let unfinished: Vec<String> = results
-        .iter()
-        .flat_map(|t| t.unfinished().map(|r| format!("{} {} s{}", t.task.spec().name, r.algo, r.seed)))
-        .collect();
-    let left_out = if unfinished.is_empty() {
-        String::new()
-    } else {
-        format!("\nLeft out, not finished yet: {}.\n", unfinished.join(", "))
-    };
-    format!(
-        "## {heading}\n\n{about}\n\n\
-         ### The median run by mean return, mean ± std over its evaluation trajectories\n\n{}\n\
-         ### Env steps to 90% of the expert's return\n\n\
-         First checkpoint whose deterministic return (mean of 5 episodes) reaches 90% of the expert's 50-episode mean.\n\n{}\n\
-         ### Learning curves\n\n\
-         Deterministic return at each checkpoint; the line is the mean over seeds, the band ± one std.\n\n\
-         ![learning curves]({curves})\n\n\
-         ### Compute\n\n{}{left_out}\n",
-        table1(results),
-        steps_table(results, 0.9),
-        compute_table(results)
-    )
+/// One part of the report: a protocol's grid, or the off-policy runs against Figure 2's.
+struct Part<'a> {
+    heading: &'static str,
+    about: &'static str,
+    results: Vec<&'a TaskResults>,
+    /// The algorithms of its median-run and compute tables.
+    columns: &'static [&'static str],
+    /// Those of its steps-to-90% table and its curves.
+    compared: &'static [&'static str],
+    /// Its figure's file name, without the extension, in the report's folder.
+    curves: &'static str,
+    /// Whether each panel stops at its `columns`' budget, so that runs with longer budgets
+    /// share the axis of the shorter ones.
+    clipped: bool,
+}
+
+impl Part<'_> {
+    fn markdown(&self) -> String {
+        let unfinished: Vec<String> = self
+            .results
+            .iter()
+            .flat_map(|t| t.unfinished(self.columns).map(|r| format!("{} {} s{}", t.task.spec().name, r.algo, r.seed)))
+            .collect();
+        let left_out = if unfinished.is_empty() {
+            String::new()
+        } else {
+            format!("\nLeft out, not finished yet: {}.\n", unfinished.join(", "))
+        };
+        format!(
+            "## {}\n\n{}\n\n\
+             ### The median run by mean return, mean ± std over its evaluation trajectories\n\n{}\n\
+             ### Env steps to 90% of the expert's return\n\n\
+             First checkpoint whose deterministic return (mean of 5 episodes) reaches 90% of the expert's 50-episode mean.\n\n{}\n\
+             ### Learning curves\n\n\
+             Deterministic return at each checkpoint; the line is the mean over seeds, the band ± one std.\n\n\
+             ![learning curves]({}.png)\n\n\
+             ### Compute\n\n{}{left_out}\n",
+            self.heading,
+            self.about,
+            table1(&self.results, self.columns),
+            steps_table(&self.results, self.compared, 0.9),
+            self.curves,
+            compute_table(&self.results, self.columns)
+        )
+    }
+
+    fn panels(&self) -> Vec<super::plot::Panel> {
+        panels(&self.results, self.compared, |t| if self.clipped { t.budget(self.columns) } else { None })
+    }
 }
 
 /// Where Table 1's protocol keeps its cells, inside a results folder.
 pub const TABLE1_FOLDER: &str = "table1";
 
 /// Writes `report.md` into `out`, with a part per protocol found under `root`: Figure 2's
-/// (`root/<task>/…`) and Table 1's (`root/table1/<task>/…`), and each part's curves as PNG and
-/// SVG (`curves.*`, `curves-table1.*`). Returns the paths written.
+/// (`root/<task>/…`), Table 1's (`root/table1/<task>/…`), and the off-policy runs (beside
+/// Figure 2's, in `root/<task>/`) against Figure 2's tuned GAIL and BGAIL. Each part's curves go
+/// in PNG and SVG (`curves.*`, `curves-table1.*`, `curves-offpolicy.*`). Returns the paths written.
 pub fn write_report(root: &Path, out: &Path) -> Result<Vec<PathBuf>> {
     let table1_root = root.join(TABLE1_FOLDER);
     let figure2 = load(root);
@@ -316,32 +366,54 @@ pub fn write_report(root: &Path, out: &Path) -> Result<Vec<PathBuf>> {
     let mut parts = Vec::new();
     match (&figure2, &table1) {
         (Err(_), None) => return figure2.map(|_| Vec::new()),
-        (Ok(results), _) => parts.push((
-            "Figure 2's protocol",
-            "Each algorithm at its own pairs per iteration (1000; 5000 on Ant and Humanoid; 50 000 for vanilla \
-             GAIL) for a budget of env steps: `zoo experiment`.",
-            results,
-            "curves",
-        )),
+        (Ok(results), _) => parts.push(Part {
+            heading: "Figure 2's protocol",
+            about: "Each algorithm at its own pairs per iteration (1000; 5000 on Ant and Humanoid; 50 000 for vanilla \
+                    GAIL) for a budget of env steps: `zoo experiment`.",
+            results: results.iter().collect(),
+            columns: &ON_POLICY,
+            compared: &ON_POLICY,
+            curves: "curves",
+            clipped: false,
+        }),
         _ => {}
     }
     if let Some(results) = &table1 {
-        parts.push((
-            "Table 1's protocol",
-            "Every algorithm at 50 000 pairs per iteration for the GAIL paper's 501 iterations (1501 on Humanoid): \
-             `zoo experiment --protocol table1`, in `table1/`.",
-            results,
-            "curves-table1",
-        ));
+        parts.push(Part {
+            heading: "Table 1's protocol",
+            about: "Every algorithm at 50 000 pairs per iteration for the GAIL paper's 501 iterations (1501 on \
+                    Humanoid): `zoo experiment --protocol table1`, in `table1/`.",
+            results: results.iter().collect(),
+            columns: &ON_POLICY,
+            compared: &ON_POLICY,
+            curves: "curves-table1",
+            clipped: false,
+        });
+    }
+    if let Ok(results) = &figure2 {
+        let with_runs: Vec<&TaskResults> = results.iter().filter(|t| t.budget(&OFF_POLICY).is_some()).collect();
+        if !with_runs.is_empty() {
+            parts.push(Part {
+                heading: "Off-policy BGAIL",
+                about: "SAC generators on the particles' predictive reward (`bgail-sac`, K = 5; `gail-sac`, K = 1) \
+                        for a budget of env steps: `zoo experiment --algo bgail-sac,gail-sac`. Figure 2's tuned GAIL \
+                        and BGAIL are beside them in the steps table, and in the curves up to the off-policy budget.",
+                results: with_runs,
+                columns: &OFF_POLICY,
+                compared: &OFF_POLICY_AGAINST,
+                curves: "curves-offpolicy",
+                clipped: true,
+            });
+        }
     }
     let mut md = String::from(
         "# Results\n\nWritten by `zoo report` from the `metrics.csv`, `eval.json` and `expert.json` files under this folder.\n\n",
     );
     let mut written = Vec::new();
-    for (heading, about, results, curves) in parts {
-        md.push_str(&protocol_section(heading, about, results, &format!("{curves}.png")));
-        let (png, svg) = (out.join(format!("{curves}.png")), out.join(format!("{curves}.svg")));
-        super::plot::learning_curves(&panels(results), &png, &svg)?;
+    for part in &parts {
+        md.push_str(&part.markdown());
+        let (png, svg) = (out.join(format!("{}.png", part.curves)), out.join(format!("{}.svg", part.curves)));
+        super::plot::learning_curves(&part.panels(), &png, &svg)?;
         written.extend([png, svg]);
     }
     let report = out.join("report.md");
@@ -374,5 +446,48 @@ mod tests {
             assert_eq!(parse_run_name(&dir.join(name)), None, "{name}");
         }
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn the_offpolicy_part_sets_figure_2_beside_its_runs_up_to_its_budget() {
+        let evaluated = |mean: f64| Some(EvalSummary { mean, std: 0.0, episodes: 50 });
+        let run = |algo: &str, curve: Vec<(f64, f64)>| Run {
+            algo: algo.into(),
+            seed: 0,
+            env_steps: curve.last().unwrap().0,
+            curve,
+            wall_s: 60.0,
+            eval: evaluated(1.0),
+        };
+        let hopper = TaskResults {
+            task: envs::task_by_name("hopper").unwrap(),
+            expert: evaluated(1000.0),
+            runs: vec![
+                run("bgail", vec![(100e3, 500.0), (200e3, 950.0), (400e3, 1000.0)]),
+                run("bgail-sac", vec![(100e3, 920.0), (300e3, 990.0)]),
+                run("gail-vanilla", vec![(300e3, 10.0)]),
+            ],
+        };
+        assert_eq!(hopper.budget(&OFF_POLICY), Some(300e3));
+        assert_eq!(hopper.budget(&["gail"]), None);
+
+        let panels = panels(&[&hopper], &OFF_POLICY_AGAINST, |t| t.budget(&OFF_POLICY));
+        assert_eq!(
+            panels[0].series,
+            vec![
+                ("gail", 1, vec![]),
+                // Cut at the off-policy budget, and coloured as in Figure 2's plot.
+                ("bgail", 2, vec![(100e3, 500.0, 0.0), (200e3, 950.0, 0.0)]),
+                ("gail-sac", 3, vec![]),
+                ("bgail-sac", 4, vec![(100e3, 920.0, 0.0), (300e3, 990.0, 0.0)]),
+            ]
+        );
+
+        let steps = steps_table(&[&hopper], &OFF_POLICY_AGAINST, 0.9);
+        assert!(steps.contains("| Hopper-v5 | bgail | 900.0 | s0: 200k | 200k | 1 of 1 |"), "{steps}");
+        assert!(steps.contains("| Hopper-v5 | bgail-sac | 900.0 | s0: 100k | 100k | 1 of 1 |"), "{steps}");
+        assert!(!steps.contains("gail-vanilla"), "{steps}");
+        let medians = table1(&[&hopper], &OFF_POLICY);
+        assert!(medians.starts_with("| task (obs, act) | expert | gail-sac | bgail-sac |"), "{medians}");
     }
 }
