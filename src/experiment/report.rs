@@ -1,6 +1,7 @@
 //! `zoo report`: the median-run table, the steps-to-90%-of-expert table and the learning curves
-//! of each protocol's grid (Figure 2's and Table 1's), all from the files a grid leaves behind (`metrics.csv`, `eval.json`, `expert.json`), so they
-//! regenerate from a commit without any checkpoint.
+//! of each protocol's grid (Figure 2's and Table 1's) and of the off-policy runs, all from the
+//! files a grid leaves behind (`metrics.csv`, `eval.json`, `expert.json`), so they regenerate
+//! from a commit without any checkpoint.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
