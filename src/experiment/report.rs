@@ -165,16 +165,16 @@ fn fmt_steps(steps: f64) -> String {
 }
 
 /// The panels of a part's figure: per task, each of `algos`' mean deterministic return over
-/// its seeds, up to `up_to` env steps where that gives the task a budget.
+/// its seeds; with `cut_at_budget_of`, only up to those algorithms' budget on the task.
 fn panels(
     results: &[&TaskResults],
     algos: &[&'static str],
-    up_to: impl Fn(&TaskResults) -> Option<f64>,
+    cut_at_budget_of: Option<&[&'static str]>,
 ) -> Vec<super::plot::Panel> {
     results
         .iter()
         .map(|t| {
-            let limit = up_to(t).unwrap_or(f64::INFINITY);
+            let limit = cut_at_budget_of.and_then(|a| t.budget(a)).unwrap_or(f64::INFINITY);
             super::plot::Panel {
                 title: title(t.task),
                 expert: expert_mean(t),
@@ -349,7 +349,7 @@ impl Part<'_> {
     }
 
     fn panels(&self) -> Vec<super::plot::Panel> {
-        panels(&self.results, self.compared, |t| if self.clipped { t.budget(self.columns) } else { None })
+        panels(&self.results, self.compared, self.clipped.then_some(self.columns))
     }
 }
 
@@ -472,7 +472,7 @@ mod tests {
         assert_eq!(hopper.budget(&OFF_POLICY), Some(300e3));
         assert_eq!(hopper.budget(&["gail"]), None);
 
-        let panels = panels(&[&hopper], &OFF_POLICY_AGAINST, |t| t.budget(&OFF_POLICY));
+        let panels = panels(&[&hopper], &OFF_POLICY_AGAINST, Some(&OFF_POLICY));
         assert_eq!(
             panels[0].series,
             vec![
