@@ -8,7 +8,8 @@
 //! 1. act: uniformly at random until `learning_starts`, then a sample of the actor;
 //! 2. store the transition. With absorbing states (Kostrikov et al. 2019, DAC), observations
 //!    carry an indicator, and a termination leads to an absorbing state s_a = (0, …, 0, 1) that
-//!    loops to itself: (s, a) → s_a, then (s_a, 0) → s_a, both bootstrapped. Its reward is the
+//!    loops to itself: (s, a) → s_a, then (s_a, 0) → s_a, both bootstrapped, s_a's value taken at
+//!    the zero action (`rl::sac::AbsorbingRows`). Its reward is the
 //!    discriminator's, learned like any other, so neither falling nor surviving is rewarded by
 //!    the sign of the reward alone (DAC's reward bias). A time-limit truncation bootstraps from
 //!    the observation it stopped at, as any step;
@@ -336,7 +337,13 @@ impl OffPolicyTrainer {
         let gamma = self.config.sac.gamma as f32;
         let discounts: Vec<f32> = drawn.terminal.iter().map(|t| gamma * (1.0 - t)).collect();
         let batch = SacBatch::new(&drawn.obs, &drawn.actions, &rewards, &drawn.next_obs, &discounts, drawn.rows)?;
-        Ok((batch, disagreement))
+        if !self.config.absorbing {
+            return Ok((batch, disagreement));
+        }
+        // The indicator is each observation's last column.
+        let width = self.width();
+        let live = |obs: &[f32]| -> Vec<f32> { obs.chunks(width).map(|row| 1.0 - row[width - 1]).collect() };
+        Ok((batch.with_absorbing(&live(&drawn.obs), &live(&drawn.next_obs))?, disagreement))
     }
 
     /// Mean true return of the deterministic (squashed-mean) actor over `episodes` fixed-seed

@@ -194,6 +194,19 @@ pub struct SacBatch {
     pub next_obs: Tensor,
     /// γ, or 0 where the transition ended the episode (a termination; not a time limit).
     pub discounts: Tensor,
+    /// Which rows' states are absorbing, where the learner uses absorbing states.
+    pub absorbing: Option<AbsorbingRows>,
+}
+
+/// 1 where a row's state is a decision state, 0 where it is the absorbing state, `[B]` each.
+/// From the absorbing state only the zero action is taken and no choice is made (DAC): its value
+/// is Q̄(s_a, 0), with no entropy term, and the actor and the temperature learn from the
+/// decision states alone. Left to the actor, Q̄(s_a, ·) is an extrapolation off the one action
+/// the critics are trained on, which the actor climbs: on Hopper the critics valued s_a at −65 to
+/// −70 where its own reward (−4.85 a step, forever) makes −485.
+pub struct AbsorbingRows {
+    pub live: Tensor,
+    pub next_live: Tensor,
 }
 
 impl SacBatch {
@@ -213,7 +226,19 @@ impl SacBatch {
             rewards: Tensor::from_slice(rewards, rows, &DEVICE)?,
             next_obs: t(next_obs, next_obs.len() / rows)?,
             discounts: Tensor::from_slice(discounts, rows, &DEVICE)?,
+            absorbing: None,
         })
+    }
+
+    /// The same, with its absorbing rows marked: `live` and `next_live` are 1 where `obs` and
+    /// `next_obs` are decision states, 0 where they are the absorbing state.
+    pub fn with_absorbing(mut self, live: &[f32], next_live: &[f32]) -> Result<Self> {
+        let rows = self.len();
+        self.absorbing = Some(AbsorbingRows {
+            live: Tensor::from_slice(live, rows, &DEVICE)?,
+            next_live: Tensor::from_slice(next_live, rows, &DEVICE)?,
+        });
+        Ok(self)
     }
 
     pub fn len(&self) -> usize {
@@ -290,11 +315,17 @@ impl Sac {
     }
 
     /// The soft Bellman target y = r + γ_t (min_i Q̄_i(s', a') − α log π(a'|s')), a' ~ π(s'),
-    /// outside the graph.
+    /// outside the graph; at an absorbing s', y = r + γ_t min_i Q̄_i(s', 0).
     pub fn critic_target(&self, batch: &SacBatch, noise: &Tensor) -> Result<Tensor> {
         let next = self.actor.sample_frozen(&batch.next_obs, noise)?;
-        let [q1, q2] = self.critic.target_values(&batch.next_obs, &next.actions)?;
-        let soft = (q1.minimum(&q2)? - (next.log_prob * self.alpha())?)?;
+        let (actions, log_prob) = match &batch.absorbing {
+            None => (next.actions, next.log_prob),
+            Some(rows) => {
+                (next.actions.broadcast_mul(&rows.next_live.unsqueeze(1)?)?, (next.log_prob * &rows.next_live)?)
+            }
+        };
+        let [q1, q2] = self.critic.target_values(&batch.next_obs, &actions)?;
+        let soft = (q1.minimum(&q2)? - (log_prob * self.alpha())?)?;
         Ok((&batch.rewards + (&batch.discounts * soft)?)?.detach())
     }
 
@@ -307,13 +338,20 @@ impl Sac {
         Ok((((l1 + l2)? * 0.5)?, mean_q))
     }
 
-    /// mean(α log π(ã|s) − min_i Q_i(s, ã)), and the log-densities (for the temperature).
-    pub fn actor_loss(&self, obs: &Tensor, noise: &Tensor) -> Result<(Tensor, Tensor)> {
+    /// mean(α log π(ã|s) − min_i Q_i(s, ã)) over the decision states (every row, or the `live`
+    /// ones), and their log-densities (for the temperature).
+    pub fn actor_loss(&self, obs: &Tensor, live: Option<&Tensor>, noise: &Tensor) -> Result<(Tensor, Vec<f64>)> {
         let sampled = self.actor.sample(obs, noise)?;
         // The critics are held fixed: the actor's step needs only the gradient through them.
         let [q1, q2] = TwinCritic::values(&self.critic.q, obs, &sampled.actions, true)?;
-        let loss = ((&sampled.log_prob * self.alpha())? - q1.minimum(&q2)?)?.mean_all()?;
-        Ok((loss, sampled.log_prob))
+        let per_row = ((&sampled.log_prob * self.alpha())? - q1.minimum(&q2)?)?;
+        let log_prob = to_f64(&sampled.log_prob)?;
+        let Some(live) = live else { return Ok((per_row.mean_all()?, log_prob)) };
+        let weights = to_f64(live)?;
+        let count = weights.iter().sum::<f64>().max(1.0);
+        let loss = ((per_row * live)?.sum_all()? / count)?;
+        let log_prob = log_prob.into_iter().zip(&weights).filter(|(_, w)| **w > 0.0).map(|(lp, _)| lp).collect();
+        Ok((loss, log_prob))
     }
 
     /// d/d log α of mean(−log α · (log π + H̄)): −mean(log π + H̄).
@@ -333,11 +371,11 @@ impl Sac {
         let critic_params = Self::critic_params(&self.critic);
         descend(&critic_params, &mut self.critic_adam, &critic_loss)?;
 
-        let (actor_loss, log_prob) = self.actor_loss(&batch.obs, &noise)?;
+        let live = batch.absorbing.as_ref().map(|rows| &rows.live);
+        let (actor_loss, log_prob) = self.actor_loss(&batch.obs, live, &noise)?;
         let actor_params = Self::actor_params(&self.actor);
         descend(&actor_params, &mut self.actor_adam, &actor_loss)?;
 
-        let log_prob = to_f64(&log_prob)?;
         let mut log_alpha = [self.log_alpha];
         self.alpha_adam.descend(&mut log_alpha, &[self.alpha_gradient(&log_prob)]);
         self.log_alpha = log_alpha[0];
@@ -347,7 +385,7 @@ impl Sac {
             critic_loss: scalar(&critic_loss)?,
             actor_loss: scalar(&actor_loss)?,
             alpha: self.alpha(),
-            entropy: -log_prob.iter().sum::<f64>() / rows as f64,
+            entropy: -log_prob.iter().sum::<f64>() / log_prob.len().max(1) as f64,
             mean_q,
         })
     }
@@ -560,15 +598,26 @@ mod tests {
         (b, obs, actions, rewards, next, discounts)
     }
 
-    /// The critics' target and loss, the actor's loss and the temperature's gradient against
-    /// SAC's closed forms, computed here from the nets' parameters in f64.
-    #[test]
-    fn sac_losses_and_temperature_match_their_closed_forms() {
-        let sac = tiny();
-        let (batch, obs, actions, rewards, next, discounts) = batch();
-        let eps_next = [0.4f32, -1.3, 0.05, 2.2];
-        let eps = [-0.6f32, 0.8, 1.7, -0.1];
-        let noise = |e: &[f32]| Tensor::from_slice(e, (4, 1), &DEVICE).unwrap();
+    /// SAC's closed forms on the fixture, computed from the nets' parameters in f64: the critics'
+    /// targets and loss, the actor's loss and the temperature's gradient. `live` and `next_live`
+    /// mark decision states (1) and absorbing ones (0): from an absorbing s' the target takes
+    /// Q̄(s', 0) and no entropy term, and only decision states enter the actor's loss and the
+    /// temperature's gradient.
+    struct ClosedForms {
+        targets: Vec<f64>,
+        critic: f64,
+        actor: f64,
+        alpha_gradient: f64,
+    }
+
+    fn closed_forms(
+        sac: &Sac,
+        fixture: &Fixture,
+        live: [f64; 4],
+        next_live: [f64; 4],
+        eps: [[f32; 4]; 2],
+    ) -> ClosedForms {
+        let (_, obs, actions, rewards, next, discounts) = fixture;
         let alpha = sac.alpha();
         let squash = |o: &[f64], e: f32| {
             let out = forward(&sac.actor.net, 0, o);
@@ -580,32 +629,80 @@ mod tests {
             let x = [o[0], o[1], a];
             [forward(nets, 0, &x)[0], forward(nets, 1, &x)[0]]
         };
-        let mut y = Vec::new();
+        let mut targets = Vec::new();
         let (mut critic, mut actor, mut sum_log_prob) = (0.0, 0.0, 0.0);
+        let decisions: f64 = live.iter().sum();
         for i in 0..4 {
-            let (a_next, lp_next) = squash(&next[i], eps_next[i]);
-            let [t1, t2] = q(&sac.critic.target, &next[i], a_next);
-            y.push(rewards[i] + discounts[i] * (t1.min(t2) - alpha * lp_next));
+            let (a_next, lp_next) = squash(&next[i], eps[0][i]);
+            let soft = if next_live[i] == 1.0 {
+                let [t1, t2] = q(&sac.critic.target, &next[i], a_next);
+                t1.min(t2) - alpha * lp_next
+            } else {
+                let [t1, t2] = q(&sac.critic.target, &next[i], 0.0);
+                t1.min(t2)
+            };
+            targets.push(rewards[i] + discounts[i] * soft);
             let [q1, q2] = q(&sac.critic.q, &obs[i], actions[i]);
-            critic += 0.5 * ((q1 - y[i]).powi(2) + (q2 - y[i]).powi(2)) / 4.0;
-            let (a, lp) = squash(&obs[i], eps[i]);
-            let [p1, p2] = q(&sac.critic.q, &obs[i], a);
-            actor += (alpha * lp - p1.min(p2)) / 4.0;
-            sum_log_prob += lp;
+            critic += 0.5 * ((q1 - targets[i]).powi(2) + (q2 - targets[i]).powi(2)) / 4.0;
+            if live[i] == 1.0 {
+                let (a, lp) = squash(&obs[i], eps[1][i]);
+                let [p1, p2] = q(&sac.critic.q, &obs[i], a);
+                actor += (alpha * lp - p1.min(p2)) / decisions;
+                sum_log_prob += lp;
+            }
         }
-        let target = sac.critic_target(&batch, &noise(&eps_next)).unwrap();
-        for (got, want) in to_f64(&target).unwrap().iter().zip(&y) {
-            assert!((got - want).abs() < 1e-5 * want.abs().max(1.0), "target {got} vs {want}");
-        }
-        let got = scalar(&sac.critic_loss(&batch, &target).unwrap().0).unwrap();
-        assert!((got - critic).abs() < 1e-5 * critic.max(1.0), "critic loss {got} vs {critic}");
-        let (loss, lp) = sac.actor_loss(&batch.obs, &noise(&eps)).unwrap();
-        let got = scalar(&loss).unwrap();
-        assert!((got - actor).abs() < 1e-5 * actor.abs().max(1.0), "actor loss {got} vs {actor}");
         // d/d log α of −log α · (log π + H̄), averaged: −(mean log π + H̄), with H̄ = −|A| = −1.
-        let want = -(sum_log_prob / 4.0 - 1.0);
-        let got = sac.alpha_gradient(&to_f64(&lp).unwrap());
-        assert!((got - want).abs() < 1e-5 * want.abs().max(1.0), "alpha gradient {got} vs {want}");
+        ClosedForms { targets, critic, actor, alpha_gradient: -(sum_log_prob / decisions - 1.0) }
+    }
+
+    const EPS: [[f32; 4]; 2] = [[0.4, -1.3, 0.05, 2.2], [-0.6, 0.8, 1.7, -0.1]];
+
+    /// zoo's target, losses and temperature gradient on `batch` against `want`.
+    fn assert_matches(sac: &Sac, batch: &SacBatch, want: &ClosedForms) {
+        let noise = |e: &[f32]| Tensor::from_slice(e, (4, 1), &DEVICE).unwrap();
+        let close = |got: f64, want: f64, what: &str| {
+            assert!((got - want).abs() < 1e-5 * want.abs().max(1.0), "{what}: {got} vs {want}");
+        };
+        let target = sac.critic_target(batch, &noise(&EPS[0])).unwrap();
+        for (got, want) in to_f64(&target).unwrap().iter().zip(&want.targets) {
+            close(*got, *want, "target");
+        }
+        close(scalar(&sac.critic_loss(batch, &target).unwrap().0).unwrap(), want.critic, "critic loss");
+        let live = batch.absorbing.as_ref().map(|rows| &rows.live);
+        let (loss, lp) = sac.actor_loss(&batch.obs, live, &noise(&EPS[1])).unwrap();
+        close(scalar(&loss).unwrap(), want.actor, "actor loss");
+        close(sac.alpha_gradient(&lp), want.alpha_gradient, "alpha gradient");
+    }
+
+    /// The critics' target and loss, the actor's loss and the temperature's gradient against
+    /// SAC's closed forms.
+    #[test]
+    fn sac_losses_and_temperature_match_their_closed_forms() {
+        let (sac, fixture) = (tiny(), batch());
+        let want = closed_forms(&sac, &fixture, [1.0; 4], [1.0; 4], EPS);
+        assert_matches(&sac, &fixture.0, &want);
+    }
+
+    /// With absorbing states: row 1 steps into the absorbing state and row 3 is the absorbing
+    /// state's loop; both are bootstrapped. Their targets take the zero action with no entropy
+    /// term, and row 3 leaves the actor's loss and the temperature's gradient.
+    #[test]
+    fn an_absorbing_state_takes_the_zero_action_and_trains_neither_actor_nor_temperature() {
+        let sac = tiny();
+        let mut fixture = batch();
+        fixture.5 = vec![0.99; 4];
+        let (live, next_live) = ([1.0, 1.0, 1.0, 0.0], [1.0, 0.0, 1.0, 0.0]);
+        let f = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+        let (_, obs, actions, rewards, next, discounts) = &fixture;
+        fixture.0 = SacBatch::new(&f(&obs.concat()), &f(actions), &f(rewards), &f(&next.concat()), &f(discounts), 4)
+            .unwrap()
+            .with_absorbing(&f(&live), &f(&next_live))
+            .unwrap();
+        let want = closed_forms(&sac, &fixture, live, next_live, EPS);
+        let everywhere = closed_forms(&sac, &fixture, [1.0; 4], [1.0; 4], EPS);
+        // The masks change what they should, so this test can tell them apart.
+        assert!((want.targets[1] - everywhere.targets[1]).abs() > 1e-3 && (want.actor - everywhere.actor).abs() > 1e-3);
+        assert_matches(&sac, &fixture.0, &want);
     }
 
     /// One update: α moves by Adam's first step, lr against its gradient's sign, and each target
