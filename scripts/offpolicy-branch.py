@@ -3,7 +3,7 @@
 
     scripts/offpolicy-branch.py RUN_DIR CHECKPOINT OUT_DIR [sac.KEY=VALUE ...]
 
-e.g. `scripts/offpolicy-branch.py results/hopper/bgail-sac-s1 ckpt-250 /tmp/branch sac.critic_lr=3e-4`.
+e.g. `scripts/offpolicy-branch.py results/variants/offpolicy-1dbaf3f/hopper/bgail-sac-s1 ckpt-250 /tmp/branch sac.critic_lr=3e-4`.
 OUT_DIR gets the checkpoint as `last.safetensors` (its tensors byte for byte, its recorded
 config edited), the run's `replay.bin` and `metrics.csv`; `zoo train --resume --out OUT_DIR`
 then continues it from the checkpoint's step, cutting the replay file and the metrics back to it.

@@ -1,9 +1,10 @@
 """What an off-policy run's particles made of its own replay buffer: the predictive logit reward
 (1/K) sum_k l_k of the transitions pushed in windows of env steps, under a checkpoint's
 particles, beside the falls and the env's own reward in each window, and the particles' logit at
-the absorbing state and on the expert's pairs. For reading a collapse in a learning curve: a
-reward that rose where the return fell is the discriminator being fooled; a reward that fell
-with it leaves the critics.
+the absorbing state and on the expert's pairs, and the critics' value of the absorbing state
+beside the one its reward implies, r(s_a) / (1 - gamma). For reading a collapse in a learning
+curve: a reward that rose where the return fell is the discriminator being fooled; a reward
+that fell with it leaves the critics.
 
     .venv-interop/bin/python scripts/offpolicy-replay-rewards.py RUN_DIR CHECKPOINT DEMOS [FROM:TO ...]
 
@@ -48,6 +49,31 @@ def particle_logits(path, x):
     return np.array(out)
 
 
+def relu_net(tensors, name, x):
+    """A SAC net (ReLU hidden layers, weights stored [out, in]) on the rows of x."""
+    layers = sum(1 for k in tensors if k.startswith(f"{name}.l") and k.endswith(".weight"))
+    h = x
+    for i in range(layers):
+        h = h @ tensors[f"{name}.l{i}.weight"].T + tensors[f"{name}.l{i}.bias"]
+        if i < layers - 1:
+            h = np.maximum(h, 0.0)
+    return h
+
+
+def absorbing_values(path, absorbing, act_dim, reward, gamma):
+    """The critics' min Q(s_a, a) at the zero action, at the actor's squashed mean and over
+    uniform actions, against reward / (1 - gamma)."""
+    tensors = load_file(path)
+    q = lambda a: np.minimum(*(relu_net(tensors, f"sac.q{i}", np.concatenate([np.repeat(absorbing, len(a), 0), a], 1))[:, 0]
+                               for i in range(2)))
+    mode = np.tanh(relu_net(tensors, "sac.actor", absorbing)[:, :act_dim])
+    uniform = np.random.default_rng(0).uniform(-1, 1, (2000, act_dim))
+    print(f"critics at the absorbing state: Q(s_a, 0) {q(np.zeros((1, act_dim)))[0]:+.1f},"
+          f" Q(s_a, actor's mean {np.round(mode[0], 3).tolist()}) {q(mode)[0]:+.1f},"
+          f" mean over uniform actions {q(uniform).mean():+.1f};"
+          f" its reward implies {reward / (1 - gamma):+.1f}")
+
+
 def main():
     run, checkpoint, demos = sys.argv[1:4]
     demo = load_file(demos)
@@ -66,6 +92,9 @@ def main():
     la = particle_logits(checkpoint, absorbing)[:, 0]
     print(f"{checkpoint}: expert pairs' mean logit {le.mean():+.3f} (mean sigma {(1 / (1 + np.exp(-le))).mean():.3f}),"
           f" absorbing state's logit {la.mean():+.2f} (particles {np.round(la, 2).tolist()})")
+    with safe_open(checkpoint, "np") as f:
+        gamma = json.loads(f.metadata()["config"])["sac"]["gamma"]
+    absorbing_values(checkpoint, absorbing[:, :width], act_dim, la.mean(), gamma)
 
     # Rows are pushes, not env steps: each fall pushes one extra (absorbing) transition.
     step_of_row = np.cumsum(obs[:, obs_dim] == 0)
