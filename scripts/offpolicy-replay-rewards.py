@@ -37,36 +37,32 @@ def particle_logits(path, x):
     else:
         std = np.sqrt(np.maximum(var, 1e-2))
     z = np.clip((x - mean) / std, -CLIP, CLIP)
-    layers = len(disc["hidden"]) + 1
-    out = []
-    for k in range(disc["particles"]):
-        h = z
-        for i in range(layers):
-            h = h @ tensors[f"disc.{k}.l{i}.weight"].T + tensors[f"disc.{k}.l{i}.bias"]
-            if i < layers - 1:
-                h = np.tanh(h)
-        out.append(h[:, 0])
-    return np.array(out)
+    return np.array([mlp(tensors, f"disc.{k}", z, np.tanh)[:, 0] for k in range(disc["particles"])])
 
 
-def relu_net(tensors, name, x):
-    """A SAC net (ReLU hidden layers, weights stored [out, in]) on the rows of x."""
+def mlp(tensors, name, x, activation):
+    """Net `name` (layers `name.l<i>`, weights stored [out, in], `activation` between them) on
+    the rows of x."""
     layers = sum(1 for k in tensors if k.startswith(f"{name}.l") and k.endswith(".weight"))
     h = x
     for i in range(layers):
         h = h @ tensors[f"{name}.l{i}.weight"].T + tensors[f"{name}.l{i}.bias"]
         if i < layers - 1:
-            h = np.maximum(h, 0.0)
+            h = activation(h)
     return h
+
+
+def relu(x):
+    return np.maximum(x, 0.0)
 
 
 def absorbing_values(path, absorbing, act_dim, reward, gamma):
     """The critics' min Q(s_a, a) at the zero action, at the actor's squashed mean and over
     uniform actions, against reward / (1 - gamma)."""
     tensors = load_file(path)
-    q = lambda a: np.minimum(*(relu_net(tensors, f"sac.q{i}", np.concatenate([np.repeat(absorbing, len(a), 0), a], 1))[:, 0]
+    q = lambda a: np.minimum(*(mlp(tensors, f"sac.q{i}", np.concatenate([np.repeat(absorbing, len(a), 0), a], 1), relu)[:, 0]
                                for i in range(2)))
-    mode = np.tanh(relu_net(tensors, "sac.actor", absorbing)[:, :act_dim])
+    mode = np.tanh(mlp(tensors, "sac.actor", absorbing, relu)[:, :act_dim])
     uniform = np.random.default_rng(0).uniform(-1, 1, (2000, act_dim))
     print(f"critics at the absorbing state: Q(s_a, 0) {q(np.zeros((1, act_dim)))[0]:+.1f},"
           f" Q(s_a, actor's mean {np.round(mode[0], 3).tolist()}) {q(mode)[0]:+.1f},"

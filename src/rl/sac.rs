@@ -586,16 +586,26 @@ mod tests {
     /// A minibatch, with its observations, actions, rewards, next observations and discounts.
     type Fixture = (SacBatch, Vec<[f64; 2]>, Vec<f64>, Vec<f64>, Vec<[f64; 2]>, Vec<f64>);
 
-    fn batch() -> Fixture {
+    /// Row 2 ends its episode by default; `bootstrap_all` bootstraps every row (as absorbing
+    /// states do).
+    fn batch_with(bootstrap_all: bool) -> Fixture {
         let obs = vec![[0.3, -1.2], [1.5, 0.2], [-0.7, 0.9], [0.0, 0.4]];
         let actions = vec![0.5, -0.25, 0.9, -0.8];
         let rewards = vec![1.0, -0.5, 0.25, 2.0];
         let next = vec![[0.1, 0.1], [-1.0, 0.5], [0.6, -0.3], [2.0, 1.0]];
-        let discounts = vec![0.99, 0.99, 0.0, 0.99];
-        let f = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+        let discounts = vec![0.99, 0.99, if bootstrap_all { 0.99 } else { 0.0 }, 0.99];
+        let f = f32s;
         let b = SacBatch::new(&f(&obs.concat()), &f(&actions), &f(&rewards), &f(&next.concat()), &f(&discounts), 4)
             .unwrap();
         (b, obs, actions, rewards, next, discounts)
+    }
+
+    fn batch() -> Fixture {
+        batch_with(false)
+    }
+
+    fn f32s(v: &[f64]) -> Vec<f32> {
+        v.iter().map(|&x| x as f32).collect()
     }
 
     /// SAC's closed forms on the fixture, computed from the nets' parameters in f64: the critics'
@@ -689,15 +699,10 @@ mod tests {
     #[test]
     fn an_absorbing_state_takes_the_zero_action_and_trains_neither_actor_nor_temperature() {
         let sac = tiny();
-        let mut fixture = batch();
-        fixture.5 = vec![0.99; 4];
         let (live, next_live) = ([1.0, 1.0, 1.0, 0.0], [1.0, 0.0, 1.0, 0.0]);
-        let f = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
-        let (_, obs, actions, rewards, next, discounts) = &fixture;
-        fixture.0 = SacBatch::new(&f(&obs.concat()), &f(actions), &f(rewards), &f(&next.concat()), &f(discounts), 4)
-            .unwrap()
-            .with_absorbing(&f(&live), &f(&next_live))
-            .unwrap();
+        let (b, obs, actions, rewards, next, discounts) = batch_with(true);
+        let b = b.with_absorbing(&f32s(&live), &f32s(&next_live)).unwrap();
+        let fixture = (b, obs, actions, rewards, next, discounts);
         let want = closed_forms(&sac, &fixture, live, next_live, EPS);
         let everywhere = closed_forms(&sac, &fixture, [1.0; 4], [1.0; 4], EPS);
         // The masks change what they should, so this test can tell them apart.
