@@ -399,3 +399,71 @@ fn fused_particles_match_candle_ops_and_f64_within_f32_tolerance() {
     }
     assert!(g32.iter().any(|&g| g != 0.0));
 }
+
+/// The gradient penalty's hand-written second-order op against candle's own ops differentiated
+/// twice, in F32 at the off-policy size (K = 5, 2×100 tanh on Hopper's 15 inputs with the
+/// absorbing indicator, 256 pairs a side, λ = 10), and against F64: the penalised objective and
+/// ∇ log p(φ | data) agree within f32 tolerance.
+#[test]
+fn fused_gradient_penalty_matches_candle_ops_and_f64_within_f32_tolerance() {
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    let (n, obs_dim, act_dim) = (256, 12, 3);
+    let draw = |rng: &mut ChaCha8Rng, len: usize, centre: f64| -> Vec<f64> {
+        (0..len).map(|_| centre + rng.sample::<f64, _>(StandardNormal)).collect()
+    };
+    let (ao, aa) = (draw(&mut rng, n * obs_dim, -0.3), draw(&mut rng, n * act_dim, -0.3));
+    let (eo, ea) = (draw(&mut rng, n * obs_dim, 0.3), draw(&mut rng, n * act_dim, 0.3));
+    let segments = vec![(0..n).collect::<Vec<_>>()];
+    let (agent, expert) = (Pairs::new(&ao, &aa, &segments), Pairs::new(&eo, &ea, &segments));
+    let run = |dtype: DType, fused: bool, particles: Option<&[Vec<f64>]>| {
+        let mut r = ChaCha8Rng::seed_from_u64(14);
+        let config = DiscConfig { gradient_penalty: Some(10.0), class_means: true, ..DiscConfig::default() };
+        let mut d = Discriminator::new(obs_dim, act_dim, config, dtype, &mut r).unwrap();
+        if let Some(p) = particles {
+            d.nets.set_particles(p).unwrap();
+        }
+        d.nets.fused = fused;
+        d.update_norm(&ao, &aa);
+        d.update_norm(&eo, &ea);
+        let objective = zoo::nn::to_f64(&d.objective(&agent, &expert).unwrap().0).unwrap();
+        let (grads, _) = d.grad_log_posterior(&agent, &expert).unwrap();
+        (objective, grads.concat(), d.nets.particles().unwrap())
+    };
+    let (obj32, g32, particles) = run(DType::F32, true, None);
+    let (obj_ref, g_ref, _) = run(DType::F32, false, Some(&particles));
+    let (obj64, g64, _) = run(DType::F64, true, Some(&particles));
+    // Without the penalty the gradient differs by more than the tolerance: the test sees it.
+    let (_, g_plain, _) = {
+        let mut r = ChaCha8Rng::seed_from_u64(14);
+        let mut d = Discriminator::new(
+            obs_dim,
+            act_dim,
+            DiscConfig { class_means: true, ..DiscConfig::default() },
+            DType::F64,
+            &mut r,
+        )
+        .unwrap();
+        d.nets.set_particles(&particles).unwrap();
+        d.update_norm(&ao, &aa);
+        d.update_norm(&eo, &ea);
+        let (grads, _) = d.grad_log_posterior(&agent, &expert).unwrap();
+        ((), grads.concat(), ())
+    };
+    let rel = |a: &[f64], b: &[f64]| {
+        let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs())) / scale
+    };
+    let report = [
+        ("objective vs candle ops", rel(&obj32, &obj_ref)),
+        ("objective vs f64", rel(&obj32, &obj64)),
+        ("gradients vs candle ops", rel(&g32, &g_ref)),
+        ("gradients vs f64", rel(&g32, &g64)),
+    ];
+    for (what, err) in report {
+        println!("{what}: max error {err:.2e} of the largest magnitude");
+        assert!(err < 1e-5, "{what}: {err}");
+    }
+    let penalty_share = rel(&g_plain, &g64);
+    println!("the penalty moves the gradient by {penalty_share:.2e} of its largest magnitude");
+    assert!(penalty_share > 1e-2, "{penalty_share}");
+}

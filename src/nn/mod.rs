@@ -11,6 +11,7 @@ pub mod matmul;
 pub mod mlp;
 pub mod normalizer;
 pub mod params;
+pub mod penalty;
 pub mod policy;
 pub mod simd;
 pub mod stacked;

@@ -218,6 +218,7 @@ pub trait Float:
     const ZERO: Self;
     const ONE: Self;
     fn tanh(self) -> Self;
+    fn sqrt(self) -> Self;
     fn relu(self) -> Self {
         if self > Self::ZERO { self } else { Self::ZERO }
     }
@@ -232,6 +233,9 @@ impl Float for f32 {
     fn tanh(self) -> Self {
         tanh_f32(self)
     }
+    fn sqrt(self) -> Self {
+        f32::sqrt(self)
+    }
     fn from_f64(v: f64) -> Self {
         v as f32
     }
@@ -245,6 +249,9 @@ impl Float for f64 {
     const ONE: Self = 1.0;
     fn tanh(self) -> Self {
         f64::tanh(self)
+    }
+    fn sqrt(self) -> Self {
+        f64::sqrt(self)
     }
     fn from_f64(v: f64) -> Self {
         v
