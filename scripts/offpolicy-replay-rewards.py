@@ -1,5 +1,6 @@
-"""What an off-policy run's particles made of its own replay buffer: the predictive logit reward
-(1/K) sum_k l_k of the transitions pushed in windows of env steps, under a checkpoint's
+"""What an off-policy run's particles made of its own replay buffer: the predictive reward of the
+transitions (the run's own form: the logit (1/K) sum_k l_k, or the negated cost
+(1/K) sum_k softplus(l_k)) pushed in windows of env steps, under a checkpoint's
 particles, beside the falls and the env's own reward in each window, and the particles' logit at
 the absorbing state and on the expert's pairs, and the critics' value of the absorbing state
 beside the one its reward implies, r(s_a) / (1 - gamma). For reading a collapse in a learning
@@ -79,7 +80,12 @@ def main():
     r = np.fromfile(f"{run}/replay.bin", dtype=np.float32).reshape(-1, record).astype(np.float64)
     obs, act, env_reward, nxt = (r[:, :width], r[:, width:width + act_dim], r[:, width + act_dim],
                                  r[:, width + act_dim + 1:2 * width + act_dim + 1])
-    reward = particle_logits(checkpoint, np.concatenate([obs, act], 1)).mean(0)
+    with safe_open(checkpoint, "np") as f:
+        config = json.loads(f.metadata()["config"])
+    form = config.get("reward", "logit")
+    # Each particle's reward, then their mean, as the loop forms it.
+    per_particle = (lambda l: l) if form == "logit" else (lambda l: np.logaddexp(0.0, l))
+    reward = per_particle(particle_logits(checkpoint, np.concatenate([obs, act], 1))).mean(0)
 
     expert = np.concatenate([demo["obs"], np.zeros((len(demo["obs"]), 1)), demo["actions"]], 1)
     le = particle_logits(checkpoint, expert)
@@ -88,16 +94,14 @@ def main():
     la = particle_logits(checkpoint, absorbing)[:, 0]
     print(f"{checkpoint}: expert pairs' mean logit {le.mean():+.3f} (mean sigma {(1 / (1 + np.exp(-le))).mean():.3f}),"
           f" absorbing state's logit {la.mean():+.2f} (particles {np.round(la, 2).tolist()})")
-    with safe_open(checkpoint, "np") as f:
-        gamma = json.loads(f.metadata()["config"])["sac"]["gamma"]
-    absorbing_values(checkpoint, absorbing[:, :width], act_dim, la.mean(), gamma)
+    absorbing_values(checkpoint, absorbing[:, :width], act_dim, per_particle(la).mean(), config["sac"]["gamma"])
 
     # Rows are pushes, not env steps: each fall pushes one extra (absorbing) transition.
     step_of_row = np.cumsum(obs[:, obs_dim] == 0)
     windows = [tuple(float(v) * 1000 for v in w.split(":")) for w in sys.argv[4:]]
     if not windows:
         windows = [(a, a + 50_000) for a in range(0, int(step_of_row[-1]), 50_000)]
-    print("| env steps | logit reward, live pairs (p10, p90) | falls | env reward per step |")
+    print(f"| env steps | {form} reward, live pairs (p10, p90) | falls | env reward per step |")
     print("|---|---|---|---|")
     for a, b in windows:
         rows = (step_of_row > a) & (step_of_row <= b)
