@@ -14,6 +14,12 @@ fn disc(k: usize, likelihood: Likelihood, entropy_bonus: f64) -> Discriminator {
     Discriminator::new(3, 2, config, DType::F64, &mut rng).unwrap()
 }
 
+/// The largest absolute difference between a and b, as a fraction of b's largest magnitude.
+fn max_relative_error(a: &[f64], b: &[f64]) -> f64 {
+    let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs())) / scale
+}
+
 fn blob(n: usize, centre: f64, rng: &mut impl Rng) -> (Vec<f64>, Vec<f64>) {
     let obs = (0..n * 3).map(|_| centre + 0.3 * rng.sample::<f64, _>(StandardNormal)).collect();
     let act = (0..n * 2).map(|_| centre + 0.3 * rng.sample::<f64, _>(StandardNormal)).collect();
@@ -383,15 +389,11 @@ fn fused_particles_match_candle_ops_and_f64_within_f32_tolerance() {
     let (out32, g32, particles) = run(DType::F32, true, None);
     let (out_ref, g_ref, _) = run(DType::F32, false, Some(&particles));
     let (out64, g64, _) = run(DType::F64, true, Some(&particles));
-    let rel = |a: &[f64], b: &[f64]| {
-        let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs())) / scale
-    };
     let report = [
-        ("outputs vs candle ops", rel(&out32, &out_ref)),
-        ("outputs vs f64", rel(&out32, &out64)),
-        ("gradients vs candle ops", rel(&g32, &g_ref)),
-        ("gradients vs f64", rel(&g32, &g64)),
+        ("outputs vs candle ops", max_relative_error(&out32, &out_ref)),
+        ("outputs vs f64", max_relative_error(&out32, &out64)),
+        ("gradients vs candle ops", max_relative_error(&g32, &g_ref)),
+        ("gradients vs f64", max_relative_error(&g32, &g64)),
     ];
     for (what, err) in report {
         println!("{what}: max error {err:.2e} of the largest magnitude");
@@ -433,7 +435,7 @@ fn fused_gradient_penalty_matches_candle_ops_and_f64_within_f32_tolerance() {
     let (obj_ref, g_ref, _) = run(DType::F32, false, Some(&particles));
     let (obj64, g64, _) = run(DType::F64, true, Some(&particles));
     // Without the penalty the gradient differs by more than the tolerance: the test sees it.
-    let (_, g_plain, _) = {
+    let g_plain = {
         let mut r = ChaCha8Rng::seed_from_u64(14);
         let mut d = Discriminator::new(
             obs_dim,
@@ -446,24 +448,19 @@ fn fused_gradient_penalty_matches_candle_ops_and_f64_within_f32_tolerance() {
         d.nets.set_particles(&particles).unwrap();
         d.update_norm(&ao, &aa);
         d.update_norm(&eo, &ea);
-        let (grads, _) = d.grad_log_posterior(&agent, &expert).unwrap();
-        ((), grads.concat(), ())
-    };
-    let rel = |a: &[f64], b: &[f64]| {
-        let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs())) / scale
+        d.grad_log_posterior(&agent, &expert).unwrap().0.concat()
     };
     let report = [
-        ("objective vs candle ops", rel(&obj32, &obj_ref)),
-        ("objective vs f64", rel(&obj32, &obj64)),
-        ("gradients vs candle ops", rel(&g32, &g_ref)),
-        ("gradients vs f64", rel(&g32, &g64)),
+        ("objective vs candle ops", max_relative_error(&obj32, &obj_ref)),
+        ("objective vs f64", max_relative_error(&obj32, &obj64)),
+        ("gradients vs candle ops", max_relative_error(&g32, &g_ref)),
+        ("gradients vs f64", max_relative_error(&g32, &g64)),
     ];
     for (what, err) in report {
         println!("{what}: max error {err:.2e} of the largest magnitude");
         assert!(err < 1e-5, "{what}: {err}");
     }
-    let penalty_share = rel(&g_plain, &g64);
+    let penalty_share = max_relative_error(&g_plain, &g64);
     println!("the penalty moves the gradient by {penalty_share:.2e} of its largest magnitude");
     assert!(penalty_share > 1e-2, "{penalty_share}");
 }

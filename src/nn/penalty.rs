@@ -16,7 +16,7 @@ use std::sync::Mutex;
 use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
 
 use super::matmul::{Kernel, gemm_new};
-use super::stacked::Float;
+use super::stacked::{Float, contiguous};
 
 /// Each net's E_rows[(‖∇ₓ l(x)‖ − 1)²], `[K]`, for K tanh MLPs of layer sizes `sizes` (one
 /// output) with parameters `params` `[K, P]` (laid out as [`super::StackedMlp`]'s) on the rows
@@ -51,6 +51,21 @@ struct InputGradientPenalty {
     sizes: Vec<usize>,
     k: usize,
     saved: Mutex<Option<Saved>>,
+}
+
+impl InputGradientPenalty {
+    /// [`Self::backward`] on tensors: the parameters' gradient, shaped as they are.
+    fn grad_tensor<T: Float + candle_core::WithDType>(
+        &self,
+        x: &Tensor,
+        params: &Tensor,
+        chains: &[Chain<T>],
+        grad_res: &Tensor,
+    ) -> Result<Tensor> {
+        let (x, theta) = (x.flatten_all()?.to_vec1::<T>()?, params.flatten_all()?.to_vec1::<T>()?);
+        let grad = self.backward(&x, &theta, chains, &grad_res.to_vec1::<T>()?);
+        Tensor::from_vec(grad, params.shape(), params.device())
+    }
 }
 
 /// Where each layer's weight starts inside a particle.
@@ -172,13 +187,6 @@ impl InputGradientPenalty {
     }
 }
 
-fn slice<'a, T>(data: &'a [T], layout: &Layout, what: &str) -> Result<&'a [T]> {
-    let (start, end) = layout
-        .contiguous_offsets()
-        .ok_or_else(|| candle_core::Error::Msg(format!("gradient penalty: {what} must be contiguous")))?;
-    Ok(&data[start..end])
-}
-
 impl CustomOp2 for InputGradientPenalty {
     fn name(&self) -> &'static str {
         "zoo-input-gradient-penalty"
@@ -187,11 +195,13 @@ impl CustomOp2 for InputGradientPenalty {
     fn cpu_fwd(&self, x: &CpuStorage, xl: &Layout, p: &CpuStorage, pl: &Layout) -> Result<(CpuStorage, Shape)> {
         let (out, saved) = match (x, p) {
             (CpuStorage::F32(x), CpuStorage::F32(p)) => {
-                let (out, chains) = self.forward(slice(x, xl, "x")?, slice(p, pl, "params")?);
+                let (out, chains) = self
+                    .forward(contiguous(x, xl, "gradient penalty: x")?, contiguous(p, pl, "gradient penalty: params")?);
                 (CpuStorage::F32(out), Saved::F32(chains))
             }
             (CpuStorage::F64(x), CpuStorage::F64(p)) => {
-                let (out, chains) = self.forward(slice(x, xl, "x")?, slice(p, pl, "params")?);
+                let (out, chains) = self
+                    .forward(contiguous(x, xl, "gradient penalty: x")?, contiguous(p, pl, "gradient penalty: params")?);
                 (CpuStorage::F64(out), Saved::F64(chains))
             }
             _ => candle_core::bail!("gradient penalty: f32 or f64 inputs and parameters of one dtype"),
@@ -212,26 +222,8 @@ impl CustomOp2 for InputGradientPenalty {
             .as_ref()
             .ok_or_else(|| candle_core::Error::Msg("gradient penalty: backward before forward".into()))?;
         let grad = match saved {
-            Saved::F32(chains) => Tensor::from_vec(
-                self.backward(
-                    &x.flatten_all()?.to_vec1::<f32>()?,
-                    &params.flatten_all()?.to_vec1::<f32>()?,
-                    chains,
-                    &grad_res.to_vec1::<f32>()?,
-                ),
-                params.shape(),
-                params.device(),
-            )?,
-            Saved::F64(chains) => Tensor::from_vec(
-                self.backward(
-                    &x.flatten_all()?.to_vec1::<f64>()?,
-                    &params.flatten_all()?.to_vec1::<f64>()?,
-                    chains,
-                    &grad_res.to_vec1::<f64>()?,
-                ),
-                params.shape(),
-                params.device(),
-            )?,
+            Saved::F32(chains) => self.grad_tensor(x, params, chains, grad_res)?,
+            Saved::F64(chains) => self.grad_tensor(x, params, chains, grad_res)?,
         };
         // The rows are data: they get no gradient.
         Ok((None, Some(grad)))

@@ -407,10 +407,10 @@ impl StackedForward {
     }
 }
 
-fn slice<'a, T>(data: &'a [T], layout: &Layout, what: &str) -> Result<&'a [T]> {
-    let (start, end) = layout
-        .contiguous_offsets()
-        .ok_or_else(|| candle_core::Error::Msg(format!("stacked MLP: {what} must be contiguous")))?;
+/// The values a contiguous layout covers.
+pub(super) fn contiguous<'a, T>(data: &'a [T], layout: &Layout, what: &str) -> Result<&'a [T]> {
+    let (start, end) =
+        layout.contiguous_offsets().ok_or_else(|| candle_core::Error::Msg(format!("{what} must be contiguous")))?;
     Ok(&data[start..end])
 }
 
@@ -424,11 +424,13 @@ impl CustomOp2 for StackedForward {
         let shape = Shape::from((self.k, b, *self.sizes.last().expect("an MLP has layers")));
         let (out, saved) = match (x, p) {
             (CpuStorage::F32(x), CpuStorage::F32(p)) => {
-                let (out, h) = self.forward(slice(x, xl, "x")?, slice(p, pl, "params")?);
+                let (out, h) =
+                    self.forward(contiguous(x, xl, "stacked MLP: x")?, contiguous(p, pl, "stacked MLP: params")?);
                 (CpuStorage::F32(out), Activations::F32(h))
             }
             (CpuStorage::F64(x), CpuStorage::F64(p)) => {
-                let (out, h) = self.forward(slice(x, xl, "x")?, slice(p, pl, "params")?);
+                let (out, h) =
+                    self.forward(contiguous(x, xl, "stacked MLP: x")?, contiguous(p, pl, "stacked MLP: params")?);
                 (CpuStorage::F64(out), Activations::F64(h))
             }
             _ => candle_core::bail!("stacked MLP: f32 or f64 inputs and parameters of one dtype"),
