@@ -464,7 +464,9 @@ fn offpolicy_resume_refuses_settings_that_contradict_the_run() {
     let dir = run.to_str().unwrap();
     // 300 steps: under the preset's learning_starts, so no update runs and it takes a moment.
     let start = ["train", "--algo", "bgail-sac", "--steps", "300", "--workers", "1", "--out", dir];
-    let out = zoo_cmd(&[&start[..], &["--gradient-penalty", "10", "--disc-every", "2"]].concat()).output().unwrap();
+    // Each setting is given, so that the contradictions below do not hang on the presets'.
+    let settings = ["--gradient-penalty", "10", "--disc-every", "2", "--reward", "logit"];
+    let out = zoo_cmd(&[&start[..], &settings[..]].concat()).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let before = snapshot(&run);
     let contradictions: [(&[&str], &str); 5] = [
