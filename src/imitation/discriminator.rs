@@ -279,9 +279,7 @@ impl Discriminator {
 
     /// Each particle's E[(‖∇ₓ l(x̂)‖ − 1)²], `[K]`, at x̂ = ε a + (1 − ε) e for the i-th agent
     /// and expert rows (normalised), ε uniform per row from a stream seeded by the agent batch's
-    /// content, so that a resumed run draws the same ε without any state of its own. Its
-    /// second-order gradient is the hand-written op's ([`crate::nn::penalty`]), or, where the
-    /// nets are not fused, candle's own ops differentiated twice (the reference).
+    /// content, so that a resumed run draws the same ε without any state of its own.
     fn gradient_penalty(&self, agent: &Tensor, expert: &Tensor, seed: u64) -> Result<Tensor> {
         let n = agent.dim(0)?.min(expert.dim(0)?);
         let (a, e) = (agent.narrow(0, 0, n)?, expert.narrow(0, 0, n)?);
@@ -289,16 +287,7 @@ impl Discriminator {
         let eps: Vec<f64> = (0..n).map(|_| rng.random_range(0.0..1.0)).collect();
         let eps = matrix(&eps, n, 1, a.dtype())?;
         let mixed = (a.broadcast_mul(&eps)? + e.broadcast_mul(&(eps.affine(-1.0, 1.0))?)?)?;
-        if self.nets.fused {
-            return crate::nn::penalty::input_gradient_penalty(&mixed, self.nets.params.as_tensor(), self.nets.sizes());
-        }
-        let d = mixed.dim(1)?;
-        let x = candle_core::Var::from_tensor(&mixed.unsqueeze(0)?.broadcast_as((self.k(), n, d))?.contiguous()?)?;
-        let logits = self.nets.forward_each(x.as_tensor())?;
-        let grads = logits.sum_all()?.backward()?;
-        let g = grads.get(x.as_tensor()).ok_or_else(|| candle_core::Error::Msg("no input gradient".into()))?;
-        let norm = (g.sqr()?.sum(D::Minus1)? + 1e-12)?.sqrt()?;
-        (norm - 1.0)?.sqr()?.mean(D::Minus1)
+        self.nets.input_gradient_penalty(&mixed)
     }
 
     /// ∇ log p(φ_k | data) for each particle: the likelihood's gradient plus the prior's.

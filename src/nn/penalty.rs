@@ -13,15 +13,32 @@
 
 use std::sync::Mutex;
 
-use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
+use candle_core::{CpuStorage, CustomOp2, D, Layout, Result, Shape, Tensor, Var};
 
+use super::StackedMlp;
 use super::matmul::{Kernel, gemm_new};
-use super::stacked::{Float, contiguous};
+use super::stacked::{Float, contiguous, hidden_activations, layer_offsets};
 
-/// Each net's E_rows[(‖∇ₓ l(x)‖ − 1)²], `[K]`, for K tanh MLPs of layer sizes `sizes` (one
-/// output) with parameters `params` `[K, P]` (laid out as [`super::StackedMlp`]'s) on the rows
-/// `x` `[B, in]`; differentiable in `params`.
-pub fn input_gradient_penalty(x: &Tensor, params: &Tensor, sizes: &[usize]) -> Result<Tensor> {
+impl StackedMlp {
+    /// Each net's E_rows[(‖∇ₓ l(x)‖ − 1)²], `[K]`, on the rows `x` `[B, in]` (one output per
+    /// net), differentiable in the parameters: by the written-out op, or, where the nets are not
+    /// fused, by candle's own ops differentiated twice (the reference).
+    pub fn input_gradient_penalty(&self, x: &Tensor) -> Result<Tensor> {
+        if self.fused {
+            return fused_penalty(x, self.params.as_tensor(), self.sizes());
+        }
+        let (b, d) = x.dims2()?;
+        let xs = Var::from_tensor(&x.unsqueeze(0)?.broadcast_as((self.k, b, d))?.contiguous()?)?;
+        let grads = self.forward_each(xs.as_tensor())?.sum_all()?.backward()?;
+        let g = grads.get(xs.as_tensor()).ok_or_else(|| candle_core::Error::Msg("no input gradient".into()))?;
+        let norm = (g.sqr()?.sum(D::Minus1)? + 1e-12)?.sqrt()?;
+        (norm - 1.0)?.sqr()?.mean(D::Minus1)
+    }
+}
+
+/// The written-out op for K tanh MLPs of layer sizes `sizes` (one output) with parameters
+/// `params` `[K, P]` (laid out as [`StackedMlp`]'s) on the rows `x`.
+fn fused_penalty(x: &Tensor, params: &Tensor, sizes: &[usize]) -> Result<Tensor> {
     if sizes.last() != Some(&1) {
         candle_core::bail!("gradient penalty: the nets must have one output, got sizes {sizes:?}");
     }
@@ -54,53 +71,17 @@ struct InputGradientPenalty {
 }
 
 impl InputGradientPenalty {
-    /// [`Self::backward`] on tensors: the parameters' gradient, shaped as they are.
-    fn grad_tensor<T: Float + candle_core::WithDType>(
-        &self,
-        x: &Tensor,
-        params: &Tensor,
-        chains: &[Chain<T>],
-        grad_res: &Tensor,
-    ) -> Result<Tensor> {
-        let (x, theta) = (x.flatten_all()?.to_vec1::<T>()?, params.flatten_all()?.to_vec1::<T>()?);
-        let grad = self.backward(&x, &theta, chains, &grad_res.to_vec1::<T>()?);
-        Tensor::from_vec(grad, params.shape(), params.device())
-    }
-}
-
-/// Where each layer's weight starts inside a particle.
-fn offsets(sizes: &[usize]) -> Vec<usize> {
-    let mut offsets = vec![0];
-    for w in sizes.windows(2) {
-        offsets.push(offsets.last().unwrap() + w[0] * w[1] + w[1]);
-    }
-    offsets
-}
-
-impl InputGradientPenalty {
     /// Every net's penalty and the chains its backward needs.
     fn forward<T: Float>(&self, x: &[T], params: &[T]) -> (Vec<T>, Vec<Chain<T>>) {
         let sizes = &self.sizes;
         let (b, layers, p) = (x.len() / sizes[0], sizes.len() - 1, params.len() / self.k);
-        let offsets = offsets(sizes);
+        let offsets = layer_offsets(sizes);
         let mut penalties = Vec::with_capacity(self.k);
         let mut chains = Vec::with_capacity(self.k);
-        for theta in params.chunks(p) {
+        // The hidden layers' outputs (the logit itself never enters the penalty).
+        let hidden = hidden_activations(sizes, self.k, x, params);
+        for (theta, acts) in params.chunks(p).zip(hidden) {
             let weight = |i: usize| &theta[offsets[i]..offsets[i] + sizes[i] * sizes[i + 1]];
-            let bias = |i: usize| &theta[offsets[i] + sizes[i] * sizes[i + 1]..offsets[i + 1]];
-            // The hidden layers' outputs (the logit itself never enters the penalty).
-            let mut acts: Vec<Vec<T>> = Vec::with_capacity(layers - 1);
-            for i in 0..layers - 1 {
-                let (n_in, n_out) = (sizes[i], sizes[i + 1]);
-                let input: &[T] = if i == 0 { x } else { &acts[i - 1] };
-                let mut z = gemm_new(Kernel::Auto, (b, n_out, n_in), input, (n_in, 1), weight(i), (1, n_in));
-                super::simd::widest(|| {
-                    for row in z.chunks_mut(n_out) {
-                        row.iter_mut().zip(bias(i)).for_each(|(v, &c)| *v = (*v + c).tanh());
-                    }
-                });
-                acts.push(z);
-            }
             // Down the net from δ_{L−1} = 1: g_i = δ_i W_i, δ_{i−1} = g_i ⊙ (1 − a_{i−1}²).
             let mut deltas = vec![Vec::new(); layers];
             let mut grads = vec![Vec::new(); layers];
@@ -129,7 +110,7 @@ impl InputGradientPenalty {
     fn backward<T: Float>(&self, x: &[T], params: &[T], chains: &[Chain<T>], grad_out: &[T]) -> Vec<T> {
         let sizes = &self.sizes;
         let (b, layers, p) = (x.len() / sizes[0], sizes.len() - 1, params.len() / self.k);
-        let offsets = offsets(sizes);
+        let offsets = layer_offsets(sizes);
         let mut out = vec![T::ZERO; params.len()];
         for (k, (theta, chain)) in params.chunks(p).zip(chains).enumerate() {
             let g_theta = &mut out[k * p..(k + 1) * p];
@@ -185,6 +166,19 @@ impl InputGradientPenalty {
         }
         out
     }
+
+    /// [`Self::backward`] on tensors: the parameters' gradient, shaped as they are.
+    fn grad_tensor<T: Float + candle_core::WithDType>(
+        &self,
+        x: &Tensor,
+        params: &Tensor,
+        chains: &[Chain<T>],
+        grad_res: &Tensor,
+    ) -> Result<Tensor> {
+        let (x, theta) = (x.flatten_all()?.to_vec1::<T>()?, params.flatten_all()?.to_vec1::<T>()?);
+        let grad = self.backward(&x, &theta, chains, &grad_res.to_vec1::<T>()?);
+        Tensor::from_vec(grad, params.shape(), params.device())
+    }
 }
 
 impl CustomOp2 for InputGradientPenalty {
@@ -232,7 +226,7 @@ impl CustomOp2 for InputGradientPenalty {
 
 #[cfg(test)]
 mod tests {
-    use candle_core::{D, DType, Var};
+    use candle_core::DType;
     use rand::SeedableRng;
 
     use super::*;
@@ -247,25 +241,13 @@ mod tests {
         (nets, x, vec![0.7, -1.3, 2.1])
     }
 
-    /// The candle-op composition: forward_each, its input gradient with the graph kept, and the
-    /// penalty built on it, differentiable twice.
-    fn reference(nets: &StackedMlp, x: &Tensor) -> Tensor {
-        let (b, d) = x.dims2().unwrap();
-        let xs = Var::from_tensor(&x.unsqueeze(0).unwrap().broadcast_as((nets.k, b, d)).unwrap().contiguous().unwrap())
-            .unwrap();
-        let logits = nets.forward_each(xs.as_tensor()).unwrap();
-        let grads = logits.sum_all().unwrap().backward().unwrap();
-        let g = grads.get(xs.as_tensor()).unwrap();
-        let norm = (g.sqr().unwrap().sum(D::Minus1).unwrap() + 1e-12).unwrap().sqrt().unwrap();
-        (norm - 1.0).unwrap().sqr().unwrap().mean(D::Minus1).unwrap()
-    }
-
     #[test]
     fn penalty_and_its_gradient_match_the_candle_op_composition() {
-        let (nets, x, w) = fixture();
+        let (mut nets, x, w) = fixture();
         let weights = Tensor::from_vec(w, 3, &crate::nn::DEVICE).unwrap();
-        let ours = input_gradient_penalty(&x, nets.params.as_tensor(), nets.sizes()).unwrap();
-        let theirs = reference(&nets, &x);
+        let ours = nets.input_gradient_penalty(&x).unwrap();
+        nets.fused = false;
+        let theirs = nets.input_gradient_penalty(&x).unwrap();
         let (ours_v, theirs_v) = (to_f64(&ours).unwrap(), to_f64(&theirs).unwrap());
         for (a, b) in ours_v.iter().zip(&theirs_v) {
             assert!((a - b).abs() < 1e-12 * b.abs().max(1.0), "penalty {a} vs the reference's {b}");
@@ -294,10 +276,10 @@ mod tests {
         let p = nets.particle_len();
         let penalty_at = |theta: &[f64]| -> f64 {
             let params = Tensor::from_vec(theta.to_vec(), (3, p), &crate::nn::DEVICE).unwrap();
-            let v = to_f64(&input_gradient_penalty(&x, &params, nets.sizes()).unwrap()).unwrap();
+            let v = to_f64(&fused_penalty(&x, &params, nets.sizes()).unwrap()).unwrap();
             v.iter().zip(&w).map(|(v, w)| v * w).sum()
         };
-        let ours = input_gradient_penalty(&x, nets.params.as_tensor(), nets.sizes()).unwrap();
+        let ours = nets.input_gradient_penalty(&x).unwrap();
         let g = (ours * &weights).unwrap().sum_all().unwrap().backward().unwrap();
         let g = to_f64(g.get(nets.params.as_tensor()).unwrap()).unwrap();
         let h = 1e-6;
@@ -315,7 +297,7 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let nets = StackedMlp::new(2, 3, &[4], 2, 1.0, DType::F64, &mut rng).unwrap();
         let x = Tensor::zeros((2, 3), DType::F64, &crate::nn::DEVICE).unwrap();
-        let err = input_gradient_penalty(&x, nets.params.as_tensor(), nets.sizes()).unwrap_err();
+        let err = nets.input_gradient_penalty(&x).unwrap_err();
         assert!(err.to_string().contains("one output"), "{err}");
     }
 }

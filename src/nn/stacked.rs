@@ -270,6 +270,21 @@ pub fn mlp_forward<T: Float>(sizes: &[usize], x: &[T], params: &[T]) -> (Vec<T>,
     (out, move |grad_out: &[T]| op.backward(x, params, &hidden, grad_out).0)
 }
 
+/// Where each layer's weight starts inside a particle, and (last) the particle's length.
+pub(super) fn layer_offsets(sizes: &[usize]) -> Vec<usize> {
+    let mut offsets = vec![0];
+    for w in sizes.windows(2) {
+        offsets.push(offsets.last().unwrap() + w[0] * w[1] + w[1]);
+    }
+    offsets
+}
+
+/// The hidden layers' outputs (after the activation) of K tanh MLPs on shared rows, per
+/// particle, by the fused op's own forward pass.
+pub(super) fn hidden_activations<T: Float>(sizes: &[usize], k: usize, x: &[T], params: &[T]) -> Vec<Vec<Vec<T>>> {
+    StackedForward::new(sizes.to_vec(), k).forward(x, params).1
+}
+
 /// Each layer's activations of every particle, kept from the forward pass for the backward.
 enum Activations {
     F32(Vec<Vec<Vec<f32>>>),
@@ -350,11 +365,7 @@ impl StackedForward {
         let layers = self.sizes.len() - 1;
         let mut grads = vec![T::ZERO; if self.how.param_grad { self.k * p } else { 0 }];
         let mut grad_x: Option<Vec<T>> = self.how.input_grad.then(|| vec![T::ZERO; x.len()]);
-        // Where each layer's weight starts inside a particle.
-        let mut offsets = vec![0];
-        for w in self.sizes.windows(2) {
-            offsets.push(offsets.last().unwrap() + w[0] * w[1] + w[1]);
-        }
+        let offsets = layer_offsets(&self.sizes);
         let mut scratch = Vec::new();
         for k in 0..self.k {
             let theta = &params[k * p..(k + 1) * p];

@@ -594,9 +594,15 @@ mod tests {
         let rewards = vec![1.0, -0.5, 0.25, 2.0];
         let next = vec![[0.1, 0.1], [-1.0, 0.5], [0.6, -0.3], [2.0, 1.0]];
         let discounts = vec![0.99, 0.99, if bootstrap_all { 0.99 } else { 0.0 }, 0.99];
-        let f = f32s;
-        let b = SacBatch::new(&f(&obs.concat()), &f(&actions), &f(&rewards), &f(&next.concat()), &f(&discounts), 4)
-            .unwrap();
+        let b = SacBatch::new(
+            &f32s(&obs.concat()),
+            &f32s(&actions),
+            &f32s(&rewards),
+            &f32s(&next.concat()),
+            &f32s(&discounts),
+            4,
+        )
+        .unwrap();
         (b, obs, actions, rewards, next, discounts)
     }
 
