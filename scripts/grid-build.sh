@@ -30,7 +30,10 @@ if [ ! -x "$bin" ]; then
   tree=$root/target/grid/tree-$short
   [ -d "$tree" ] || git worktree add --detach "$tree" "$build" >/dev/null
   ln -sfn "$root/vendor" "$tree/vendor"
-  (cd "$tree" && cargo build --release -q --bin zoo)
-  cp "$tree/target/release/zoo" "$bin"
+  # The worktree builds into a target directory of its own, shared by every grid's worktree, so
+  # that the dependencies two grids' commits have in common are compiled once.
+  shared=$root/target/grid/target
+  (cd "$tree" && CARGO_TARGET_DIR=$shared cargo build --release -q --bin zoo)
+  cp "$shared/release/zoo" "$bin"
 fi
 echo "$bin"

@@ -314,6 +314,16 @@ fn report_tables_match_hand_computed_figures() {
     assert!(!figure2.contains("650.00"), "{md}");
     assert!(table1_part.contains("| 650.00 ± 1.50 (1st of 1: seed 0, 0.65× expert) |"), "{md}");
     assert!(table1_part.contains("curves-table1.png") && root.join("curves-table1.png").exists());
+
+    // A Figure 2 file that does not read (two lines of `zoo eval`'s stdout, not its JSON line) is
+    // an error naming it, even beside Table 1's folder, and the last report stays as it was.
+    let bad = root.join("hopper/bgail-s0/eval.json");
+    let good = std::fs::read_to_string(&bad).unwrap();
+    std::fs::write(&bad, format!("evaluated 50 episodes\n{good}")).unwrap();
+    let (code, stdout, stderr) = zoo(&["report", "--results", &root.display().to_string()]);
+    assert_ne!(code, 0, "{stdout}{stderr}");
+    assert!(stderr.contains("bgail-s0/eval.json"), "{stderr}");
+    assert_eq!(std::fs::read_to_string(root.join("report.md")).unwrap(), md);
     std::fs::remove_dir_all(&root).unwrap();
 }
 

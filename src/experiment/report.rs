@@ -74,7 +74,9 @@ impl TaskResults {
     }
 }
 
-/// Reads `<root>/<task>/<algo>-s<seed>/` for every task that has a folder.
+/// Reads `<root>/<task>/<algo>-s<seed>/` for every task that has a folder. Any file there that
+/// does not read is an error naming it, so that no protocol's part of a report goes missing
+/// without a word.
 pub fn load(root: &Path) -> Result<Vec<TaskResults>> {
     let mut results = Vec::new();
     for id in envs::ENV_IDS {
@@ -99,9 +101,6 @@ pub fn load(root: &Path) -> Result<Vec<TaskResults>> {
             runs.push(Run { algo, seed, curve, env_steps, wall_s, eval });
         }
         results.push(TaskResults { task, expert, runs });
-    }
-    if results.is_empty() {
-        bail!("{} holds no results: run `zoo experiment --results {}` first", root.display(), root.display());
     }
     Ok(results)
 }
@@ -362,50 +361,49 @@ pub const TABLE1_FOLDER: &str = "table1";
 /// in PNG and SVG (`curves.*`, `curves-table1.*`, `curves-offpolicy.*`). Returns the paths written.
 pub fn write_report(root: &Path, out: &Path) -> Result<Vec<PathBuf>> {
     let table1_root = root.join(TABLE1_FOLDER);
-    let figure2 = load(root);
-    let table1 = if table1_root.is_dir() { Some(load(&table1_root)?) } else { None };
+    let figure2 = load(root)?;
+    let table1 = if table1_root.is_dir() { load(&table1_root)? } else { Vec::new() };
+    if figure2.is_empty() && table1.is_empty() {
+        bail!("{} holds no results: run `zoo experiment --results {}` first", root.display(), root.display());
+    }
     let mut parts = Vec::new();
-    match (&figure2, &table1) {
-        (Err(_), None) => return figure2.map(|_| Vec::new()),
-        (Ok(results), _) => parts.push(Part {
+    if !figure2.is_empty() {
+        parts.push(Part {
             heading: "Figure 2's protocol",
             about: "Each algorithm at its own pairs per iteration (1000; 5000 on Ant and Humanoid; 50 000 for vanilla \
                     GAIL) for a budget of env steps: `zoo experiment`.",
-            results: results.iter().collect(),
+            results: figure2.iter().collect(),
             columns: &ON_POLICY,
             compared: &ON_POLICY,
             curves: "curves",
             clipped: false,
-        }),
-        _ => {}
+        });
     }
-    if let Some(results) = &table1 {
+    if !table1.is_empty() {
         parts.push(Part {
             heading: "Table 1's protocol",
             about: "Every algorithm at 50 000 pairs per iteration for the GAIL paper's 501 iterations (1501 on \
                     Humanoid): `zoo experiment --protocol table1`, in `table1/`.",
-            results: results.iter().collect(),
+            results: table1.iter().collect(),
             columns: &ON_POLICY,
             compared: &ON_POLICY,
             curves: "curves-table1",
             clipped: false,
         });
     }
-    if let Ok(results) = &figure2 {
-        let with_runs: Vec<&TaskResults> = results.iter().filter(|t| t.budget(&OFF_POLICY).is_some()).collect();
-        if !with_runs.is_empty() {
-            parts.push(Part {
-                heading: "Off-policy BGAIL",
-                about: "SAC generators on the particles' predictive reward (`bgail-sac`, K = 5; `gail-sac`, K = 1) \
+    let with_runs: Vec<&TaskResults> = figure2.iter().filter(|t| t.budget(&OFF_POLICY).is_some()).collect();
+    if !with_runs.is_empty() {
+        parts.push(Part {
+            heading: "Off-policy BGAIL",
+            about: "SAC generators on the particles' predictive reward (`bgail-sac`, K = 5; `gail-sac`, K = 1) \
                         for a budget of env steps: `zoo experiment --algo bgail-sac,gail-sac`. Figure 2's tuned GAIL \
                         and BGAIL are beside them in the steps table, and in the curves up to the off-policy budget.",
-                results: with_runs,
-                columns: &OFF_POLICY,
-                compared: &OFF_POLICY_AGAINST,
-                curves: "curves-offpolicy",
-                clipped: true,
-            });
-        }
+            results: with_runs,
+            columns: &OFF_POLICY,
+            compared: &OFF_POLICY_AGAINST,
+            curves: "curves-offpolicy",
+            clipped: true,
+        });
     }
     let mut md = String::from(
         "# Results\n\nWritten by `zoo report` from the `metrics.csv`, `eval.json` and `expert.json` files under this folder.\n\n",

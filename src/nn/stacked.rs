@@ -114,7 +114,7 @@ impl StackedMlp {
 
     /// Scalars per particle.
     pub fn particle_len(&self) -> usize {
-        self.sizes.windows(2).map(|w| w[0] * w[1] + w[1]).sum()
+        *layer_offsets(&self.sizes).last().unwrap()
     }
 
     /// Every particle applied to the same rows `x` `[B, in]`; returns `[K, B, out]`.
