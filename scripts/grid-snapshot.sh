@@ -1,21 +1,34 @@
 #!/usr/bin/env bash
 # Stages what the running grids need to resume on another machine: each unfinished cell's
-# last.safetensors (and, off-policy, its replay.bin) is force-added past .gitignore, beside the
-# metrics, logs' absence and evaluations git tracks anyway. Finished cells' resumable state is
-# unstaged, so it leaves the tree once committed. Commit afterwards.
+# last.safetensors and, off-policy, its replay buffer packed as the actions that made it
+# (`zoo buffer pack`: about a tenth of replay.bin, which stays local), force-added past
+# .gitignore beside the metrics and evaluations git tracks anyway. Finished cells' resumable
+# state is unstaged, so it leaves the tree once committed. Commit afterwards.
 #
 #   scripts/grid-snapshot.sh [RESULTS...]    (default: results)
+#
+# scripts/offpolicy-grid.sh unpacks the buffers again (`zoo buffer unpack`) where they are missing.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
+zoo=
 for results in "${@:-results}"; do
   while IFS= read -r -d '' last; do
     cell=$(dirname "$last")
+    state=("$cell/last.safetensors" "$cell/replay.bin" "$cell/replay.actions.safetensors")
     if [ -f "$cell/eval.json" ]; then
-      git rm -q --cached --ignore-unmatch "$cell/last.safetensors" "$cell/replay.bin"
-    else
-      git add -f "$last"
-      [ -f "$cell/replay.bin" ] && git add -f "$cell/replay.bin"
+      git rm -q --cached --ignore-unmatch "${state[@]}"
+      continue
+    fi
+    git add -f "$last"
+    if [ -f "$cell/replay.bin" ]; then
+      if [ -z "$zoo" ]; then
+        cargo build --release -q --bin zoo
+        zoo=$root/target/release/zoo
+      fi
+      "$zoo" buffer pack --run "$cell"
+      git add -f "$cell/replay.actions.safetensors"
+      git rm -q --cached --ignore-unmatch "$cell/replay.bin"
     fi
   done < <(find "$results" -name last.safetensors -print0)
   git add "$results"

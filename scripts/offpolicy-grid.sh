@@ -10,11 +10,19 @@
 #   scripts/offpolicy-grid.sh
 #
 # Stop it with SIGTERM; running this again, on any machine, resumes it (each cell's replay file
-# is kept beside its checkpoint).
+# is kept beside its checkpoint, and carried between machines packed).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 bin=$(scripts/grid-build.sh results/offpolicy-BUILD)
+# An unfinished cell carried here from another machine has its replay buffer as a pack
+# (scripts/grid-snapshot.sh): rebuild its replay.bin, checked against the packed sha256.
+for pack in results/*/*/replay.actions.safetensors; do
+  cell=$(dirname "$pack")
+  [ -f "$pack" ] && [ ! -f "$cell/eval.json" ] && [ ! -f "$cell/replay.bin" ] || continue
+  cargo build --release -q --bin zoo
+  target/release/zoo buffer unpack --run "$cell"
+done
 grid() {
   local env=$1
   shift

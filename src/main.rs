@@ -35,6 +35,10 @@ enum Command {
     Report(cli::report::ReportArgs),
     /// A policy's episodes as an animated GIF, drawn by MuJoCo's renderer (needs EGL).
     Render(cli::render::RenderArgs),
+    /// An off-policy run's replay buffer as the actions that made it: pack it to carry an
+    /// unfinished run to another machine, unpack it there to resume.
+    #[command(subcommand)]
+    Buffer(cli::buffer::BufferCommand),
     /// Throughput benchmarks, each with its same-run reference.
     #[command(subcommand)]
     Bench(cli::bench::BenchCommand),
@@ -105,6 +109,7 @@ fn dispatch(command: Command) -> Result<ExitCode> {
         Command::Experiment(a) => cli::experiment::run(a),
         Command::Report(a) => cli::report::run(a),
         Command::Render(a) => cli::render::run(a),
+        Command::Buffer(c) => cli::buffer::run(c),
         Command::Bench(c) => cli::bench::run(c),
     }
 }

@@ -14,7 +14,7 @@ fn help(words: &[&str]) -> String {
 fn every_flag_in_the_cli_synopsis_is_in_its_subcommands_help() {
     let doc = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/cli.md")).unwrap();
     let synopsis = doc.split("```").nth(1).expect("docs/cli.md opens with a synopsis block");
-    // A line starting `zoo X` names subcommand X (and for bench, env and demos convert, its
+    // A line starting `zoo X` names subcommand X (and for bench, buffer, env and demos convert, its
     // own subcommand); indented lines continue it.
     let mut checked = 0;
     // The subcommands a synopsis line is about: `zoo bench env|trpo [...]` is about both.
@@ -23,7 +23,8 @@ fn every_flag_in_the_cli_synopsis_is_in_its_subcommands_help() {
         let words: Vec<&str> = line.split_whitespace().collect();
         if words.first() == Some(&"zoo") {
             let second = words.get(2).copied().unwrap_or("");
-            commands = if matches!(words[1], "bench" | "env") || (words[1] == "demos" && second == "convert") {
+            commands = if matches!(words[1], "bench" | "env" | "buffer") || (words[1] == "demos" && second == "convert")
+            {
                 second.split('|').map(|sub| vec![words[1].to_string(), sub.to_string()]).collect()
             } else {
                 vec![vec![words[1].to_string()]]

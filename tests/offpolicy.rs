@@ -6,6 +6,7 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
+use zoo::checkpoint::Checkpoint;
 use zoo::envs::task_by_name;
 use zoo::imitation::Demonstrations;
 use zoo::imitation::offpolicy::{OffPolicyConfig, replay_path, train_offpolicy};
@@ -31,6 +32,17 @@ fn small() -> OffPolicyConfig {
     c.checkpoint_every = 2;
     c.disc_batch = 32;
     c
+}
+
+fn last_checkpoint(dir: &Path) -> Checkpoint {
+    Checkpoint::load(&zoo::run::last_path(dir)).unwrap()
+}
+
+/// Resumes the run in `dir` to its end, with no settings (they come from its checkpoint).
+fn resume_to_end(dir: &Path, demos: &Demonstrations) -> Checkpoint {
+    let task = task_by_name("hopper").unwrap();
+    train_offpolicy(RunDir::open(dir, true, false).unwrap(), task, Some(demos), small(), 0, None, false, None).unwrap();
+    last_checkpoint(dir)
 }
 
 fn without_wall(dir: &Path) -> Vec<String> {
@@ -61,13 +73,7 @@ fn a_killed_run_resumes_bit_identical_replay_buffer_included() {
     csv.push_str("6,600,1.0,0,0,0,0,0,0,0,0,0,0,NaN\n");
     std::fs::write(killed.join("metrics.csv"), csv).unwrap();
     // A resume needs no settings: they come from the checkpoint.
-    train_offpolicy(RunDir::open(&killed, true, false).unwrap(), task, Some(&demos), small(), 0, None, false, None)
-        .unwrap();
-
-    let (a, b) = (
-        zoo::checkpoint::Checkpoint::load(&zoo::run::last_path(&straight)).unwrap(),
-        zoo::checkpoint::Checkpoint::load(&zoo::run::last_path(&killed)).unwrap(),
-    );
+    let (a, b) = (last_checkpoint(&straight), resume_to_end(&killed, &demos));
     assert_eq!(a.meta("env_steps"), Some("1200"));
     assert_eq!(a.tensors.keys().collect::<Vec<_>>(), b.tensors.keys().collect::<Vec<_>>());
     for (name, t) in &a.tensors {
@@ -95,6 +101,81 @@ fn a_killed_run_resumes_bit_identical_replay_buffer_included() {
         std::fs::read(&replay).unwrap(),
         "the replay files differ"
     );
+}
+
+/// An unfinished run carried to another machine as its packed actions (`zoo buffer pack`), its
+/// replay file rebuilt there (`zoo buffer unpack`), resumes to the end bit-identical to a run
+/// never stopped. A pack that does not rebuild the packed file is refused, leaving nothing in
+/// the replay file's place.
+#[test]
+fn a_run_resumed_from_its_packed_replay_buffer_ends_bit_identical() {
+    let task = task_by_name("hopper").unwrap();
+    let demos = demos();
+    let (straight, moved) = (common::fresh_dir("offpolicy", "pack-straight"), common::fresh_dir("offpolicy", "moved"));
+    train_offpolicy(RunDir::open(&straight, false, false).unwrap(), task, Some(&demos), small(), 7, None, false, None)
+        .unwrap();
+    // Stopped at iteration 6 (600 env steps, 300 of them the actor's), then 100 more
+    // transitions written past its checkpoint before it was killed.
+    train_offpolicy(RunDir::open(&moved, false, false).unwrap(), task, Some(&demos), small(), 7, None, false, Some(6))
+        .unwrap();
+    let replay = replay_path(&moved);
+    let at_checkpoint = std::fs::read(&replay).unwrap();
+    let mut bytes = at_checkpoint.clone();
+    bytes.extend(std::iter::repeat_n(0x5a, 100 * (2 * 12 + 3 + 2) * 4));
+    std::fs::write(&replay, bytes).unwrap();
+
+    let run = moved.display().to_string();
+    let (code, stdout, stderr) = common::zoo(&["buffer", "pack", "--run", &run, "--json"]);
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    let packed: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    assert_eq!(packed["env_steps"], 600);
+    assert_eq!(packed["replay_bytes"], at_checkpoint.len());
+    // Each fall adds the absorbing state's loop, which no env step made.
+    let transitions = packed["transitions"].as_u64().unwrap();
+    assert_eq!(transitions as usize * (2 * 12 + 3 + 2) * 4, at_checkpoint.len());
+    assert!(transitions > 600, "random actions make Hopper fall in 600 steps");
+    // 300 actions of 3 f32s, and a header.
+    assert!(packed["pack_bytes"].as_u64().unwrap() < 300 * 12 + 1000, "{packed}");
+
+    // The other machine has the checkpoint and the pack, not the replay file.
+    std::fs::remove_file(&replay).unwrap();
+    let (code, stdout, stderr) = common::zoo(&["buffer", "unpack", "--run", &run]);
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    assert!(std::fs::read(&replay).unwrap() == at_checkpoint, "the rebuilt replay file differs");
+    let (a, b) = (last_checkpoint(&straight), resume_to_end(&moved, &demos));
+    assert_eq!(b.meta("env_steps"), Some("1200"));
+    assert!(a.tensors == b.tensors, "the moved run's checkpoint differs from the straight run's");
+    assert!(std::fs::read(replay_path(&straight)).unwrap() == std::fs::read(&replay).unwrap());
+
+    // A pack whose last action is one ulp off rebuilds another file: refused, nothing left behind.
+    let pack = zoo::imitation::replay_pack::pack_path(&moved);
+    let (code, stdout, stderr) = common::zoo(&["buffer", "pack", "--run", &run]);
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    let good = std::fs::read(&pack).unwrap();
+    let mut bad = good.clone();
+    let last = bad.len() - 4;
+    bad[last] ^= 1;
+    std::fs::write(&pack, &bad).unwrap();
+    std::fs::remove_file(&replay).unwrap();
+    let (code, _, stderr) = common::zoo(&["buffer", "unpack", "--run", &run]);
+    assert_ne!(code, 0);
+    assert!(
+        stderr.contains("do not reproduce the run's") && stderr.contains("resume the run where it was packed"),
+        "{stderr}"
+    );
+    let left: Vec<_> = std::fs::read_dir(&moved).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert!(!left.iter().any(|n| n.to_string_lossy().contains("replay.bin")), "{left:?}");
+    // A truncated pack is named as one.
+    std::fs::write(&pack, &good[..good.len() / 2]).unwrap();
+    let (code, _, stderr) = common::zoo(&["buffer", "unpack", "--run", &run]);
+    assert_ne!(code, 0);
+    assert!(stderr.contains("replay.actions.safetensors") && stderr.contains("truncated or corrupt"), "{stderr}");
+    // Without a replay file there is nothing to pack.
+    let (code, _, stderr) = common::zoo(&["buffer", "pack", "--run", &run]);
+    assert_ne!(code, 0);
+    assert!(stderr.contains("replay.bin"), "{stderr}");
+    std::fs::remove_dir_all(&straight).unwrap();
+    std::fs::remove_dir_all(&moved).unwrap();
 }
 
 /// SAC on Hopper's own reward (the `zoo expert --algo sac` loop, at 2×64 to keep it short)

@@ -1,6 +1,7 @@
 //! The subcommands, one file each: its clap arguments beside the function that runs it.
 
 pub mod bench;
+pub mod buffer;
 pub mod demos;
 pub mod env;
 pub mod eval;

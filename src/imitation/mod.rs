@@ -8,6 +8,7 @@ pub mod minari;
 pub mod npz;
 pub mod offpolicy;
 pub mod recipe;
+pub mod replay_pack;
 pub mod svgd;
 pub mod trainer;
 

@@ -30,7 +30,7 @@ use super::demos::Demonstrations;
 use super::discriminator::{DiscConfig, DiscStats, Discriminator, Pairs};
 use super::trainer::{Algo, CURVE_EPISODES};
 use crate::checkpoint::{Checkpoint, CheckpointError};
-use crate::envs::{Env, EnvSnapshot, MujocoEnv, Task};
+use crate::envs::{Env, EnvSnapshot, MujocoEnv, Step, Task};
 use crate::rl::replay::{ReplayBuffer, Transition};
 use crate::rl::sac::{Sac, SacBatch, SacConfig, SacStats, to_env};
 use crate::run::{Record, RunDir, Training, drive, last_path};
@@ -108,7 +108,7 @@ impl ExpertPairs {
 }
 
 /// An observation with its absorbing indicator (0) appended, where absorbing states are used.
-fn augment(obs: &[f64], absorbing: bool) -> Vec<f64> {
+pub(super) fn augment(obs: &[f64], absorbing: bool) -> Vec<f64> {
     let mut v = obs.to_vec();
     if absorbing {
         v.push(0.0);
@@ -121,6 +121,36 @@ fn absorbing_state(obs_dim: usize) -> Vec<f64> {
     let mut v = vec![0.0; obs_dim + 1];
     v[obs_dim] = 1.0;
     v
+}
+
+/// The action of a step before `learning_starts`: uniform in the squashed space.
+pub(super) fn warm_up_action(act_dim: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
+    (0..act_dim).map(|_| rng.random_range(-1.0..1.0)).collect()
+}
+
+/// The acting RNG of a run of `seed` (the warm-up's actions, then the actor's noise).
+pub(super) fn act_rng(seed: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed ^ 0xac70_0000_0000_0000)
+}
+
+/// Pushes what one env step adds to the buffer: its transition, and with absorbing states a
+/// termination's two (into the absorbing state, and its loop).
+pub(super) fn store_step(
+    buffer: &mut ReplayBuffer,
+    absorbing: bool,
+    obs: &[f64],
+    action: &[f64],
+    step: &Step,
+    next: &[f64],
+) -> Result<()> {
+    if step.terminated && absorbing {
+        let state = absorbing_state(obs.len() - 1);
+        let zero = vec![0.0; action.len()];
+        buffer.push(&Transition { obs, action, reward: step.reward, next_obs: &state, terminal: false })?;
+        buffer.push(&Transition { obs: &state, action: &zero, reward: 0.0, next_obs: &state, terminal: false })
+    } else {
+        buffer.push(&Transition { obs, action, reward: step.reward, next_obs: next, terminal: step.terminated })
+    }
 }
 
 /// What an iteration measured.
@@ -208,7 +238,7 @@ impl OffPolicyTrainer {
             episode_length: 0,
             buffer,
             expert,
-            act_rng: ChaCha8Rng::seed_from_u64(seed ^ 0xac70_0000_0000_0000),
+            act_rng: act_rng(seed),
             sac_rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5ac0_0000_0000_0000),
             disc_rng: ChaCha8Rng::seed_from_u64(seed ^ 0xd15c_0000_0000_0000),
             iteration: 0,
@@ -233,7 +263,7 @@ impl OffPolicyTrainer {
         let spec = self.task.spec();
         let obs = augment(self.env.obs(), self.config.absorbing);
         let action: Vec<f64> = if self.env_steps < self.config.sac.learning_starts {
-            (0..spec.act_dim).map(|_| self.act_rng.random_range(-1.0..1.0)).collect()
+            warm_up_action(spec.act_dim, &mut self.act_rng)
         } else {
             self.sac.act_sampled(&obs, &mut self.act_rng)?
         };
@@ -247,32 +277,7 @@ impl OffPolicyTrainer {
         self.env_steps += 1;
         // Before any reset: the observation the step led to (the last of an episode that ended).
         let next = augment(self.env.obs(), self.config.absorbing);
-        if step.terminated && self.config.absorbing {
-            let absorbing = absorbing_state(spec.obs_dim);
-            let zero = vec![0.0; spec.act_dim];
-            self.buffer.push(&Transition {
-                obs: &obs,
-                action: &action,
-                reward: step.reward,
-                next_obs: &absorbing,
-                terminal: false,
-            })?;
-            self.buffer.push(&Transition {
-                obs: &absorbing,
-                action: &zero,
-                reward: 0.0,
-                next_obs: &absorbing,
-                terminal: false,
-            })?;
-        } else {
-            self.buffer.push(&Transition {
-                obs: &obs,
-                action: &action,
-                reward: step.reward,
-                next_obs: &next,
-                terminal: step.terminated,
-            })?;
-        }
+        store_step(&mut self.buffer, self.config.absorbing, &obs, &action, &step, &next)?;
         let finished = if step.done() {
             let ret = self.episode_return;
             self.episode_return = 0.0;
