@@ -104,8 +104,8 @@ fn a_killed_run_resumes_bit_identical_replay_buffer_included() {
 }
 
 /// An unfinished run carried to another machine as its packed actions (`zoo buffer pack`), its
-/// replay file rebuilt there (`zoo buffer unpack`), resumes to the end bit-identical to a run
-/// never stopped. A pack that does not rebuild the packed file is refused, leaving nothing in
+/// replay file rebuilt there (`zoo buffer unpack`, or the resume itself), resumes to the end
+/// bit-identical to a run never stopped. A pack that does not rebuild the packed file is refused, leaving nothing in
 /// the replay file's place.
 #[test]
 fn a_run_resumed_from_its_packed_replay_buffer_ends_bit_identical() {
@@ -142,6 +142,8 @@ fn a_run_resumed_from_its_packed_replay_buffer_ends_bit_identical() {
     let (code, stdout, stderr) = common::zoo(&["buffer", "unpack", "--run", &run]);
     assert_eq!(code, 0, "{stdout}{stderr}");
     assert!(std::fs::read(&replay).unwrap() == at_checkpoint, "the rebuilt replay file differs");
+    // A resume unpacks it too, where it finds only the pack.
+    std::fs::remove_file(&replay).unwrap();
     let (a, b) = (last_checkpoint(&straight), resume_to_end(&moved, &demos));
     assert_eq!(b.meta("env_steps"), Some("1200"));
     assert!(a.tensors == b.tensors, "the moved run's checkpoint differs from the straight run's");

@@ -602,7 +602,13 @@ pub fn train_offpolicy(
     let replay = replay_path(&dir.path);
     let built = if dir.resuming {
         let total = config.total_steps;
-        Checkpoint::load(&last).map_err(anyhow::Error::from).and_then(|ckpt| {
+        // A run carried here without its replay file has it as a pack (`zoo buffer pack`).
+        let unpacked = if !replay.exists() && super::replay_pack::pack_path(&dir.path).exists() {
+            super::replay_pack::unpack(&dir.path).map(|_| ())
+        } else {
+            Ok(())
+        };
+        unpacked.and_then(|()| Checkpoint::load(&last).map_err(anyhow::Error::from)).and_then(|ckpt| {
             let mut t = OffPolicyTrainer::resume(&ckpt, &last.display().to_string(), demos, &replay)?;
             t.config.total_steps = total.max(t.env_steps);
             Ok(t)
