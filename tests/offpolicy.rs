@@ -180,6 +180,34 @@ fn a_run_resumed_from_its_packed_replay_buffer_ends_bit_identical() {
     std::fs::remove_dir_all(&moved).unwrap();
 }
 
+/// Without absorbing states (SAC on the env's reward), a fall is a terminal transition of its
+/// own, and the pack rebuilds those runs' replay files byte for byte too.
+#[test]
+fn a_true_reward_runs_replay_buffer_unpacks_byte_for_byte() {
+    let task = task_by_name("hopper").unwrap();
+    let mut config = zoo::preset::preset("Hopper-v5").sac_expert_config();
+    assert!(!config.absorbing);
+    config.sac.hidden = vec![32, 32];
+    config.sac.batch = 32;
+    config.sac.learning_starts = 300;
+    config.total_steps = 800;
+    config.steps_per_iteration = 100;
+    config.eval_every = 800;
+    let dir = common::fresh_dir("offpolicy", "pack-true-reward");
+    train_offpolicy(RunDir::open(&dir, false, false).unwrap(), task, None, config, 2, None, false, None).unwrap();
+    let replay = replay_path(&dir);
+    let made = std::fs::read(&replay).unwrap();
+    let packed = zoo::imitation::replay_pack::pack(&dir).unwrap();
+    assert_eq!((packed.env_steps, packed.transitions), (800, 800), "one transition a step");
+    std::fs::remove_file(&replay).unwrap();
+    zoo::imitation::replay_pack::unpack(&dir).unwrap();
+    assert!(std::fs::read(&replay).unwrap() == made, "the rebuilt replay file differs");
+    let record = 2 * 11 + 3 + 2;
+    let terminal = made.chunks_exact(4).skip(record - 1).step_by(record).filter(|b| b == &1f32.to_le_bytes()).count();
+    assert!(terminal > 0, "random actions make Hopper fall in 800 steps");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 /// SAC on Hopper's own reward (the `zoo expert --algo sac` loop, at 2×64 to keep it short)
 /// learns to hop: 10 000 env steps, 9000 of them updated on, take the deterministic return from
 /// the initial actor's to several times it.
