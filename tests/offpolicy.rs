@@ -34,6 +34,22 @@ fn small() -> OffPolicyConfig {
     c
 }
 
+/// `zoo expert --algo sac` on Hopper at a test's size: 2×`hidden`, `total_steps` in rows of
+/// `steps_per_iteration`.
+fn sac_expert(
+    hidden: usize,
+    learning_starts: usize,
+    total_steps: usize,
+    steps_per_iteration: usize,
+) -> OffPolicyConfig {
+    let mut c = zoo::preset::preset("Hopper-v5").sac_expert_config();
+    c.sac.hidden = vec![hidden, hidden];
+    c.sac.learning_starts = learning_starts;
+    c.total_steps = total_steps;
+    c.steps_per_iteration = steps_per_iteration;
+    c
+}
+
 fn last_checkpoint(dir: &Path) -> Checkpoint {
     Checkpoint::load(&zoo::run::last_path(dir)).unwrap()
 }
@@ -185,13 +201,9 @@ fn a_run_resumed_from_its_packed_replay_buffer_ends_bit_identical() {
 #[test]
 fn a_true_reward_runs_replay_buffer_unpacks_byte_for_byte() {
     let task = task_by_name("hopper").unwrap();
-    let mut config = zoo::preset::preset("Hopper-v5").sac_expert_config();
+    let mut config = sac_expert(32, 300, 800, 100);
     assert!(!config.absorbing);
-    config.sac.hidden = vec![32, 32];
     config.sac.batch = 32;
-    config.sac.learning_starts = 300;
-    config.total_steps = 800;
-    config.steps_per_iteration = 100;
     config.eval_every = 800;
     let dir = common::fresh_dir("offpolicy", "pack-true-reward");
     train_offpolicy(RunDir::open(&dir, false, false).unwrap(), task, None, config, 2, None, false, None).unwrap();
@@ -214,11 +226,7 @@ fn a_true_reward_runs_replay_buffer_unpacks_byte_for_byte() {
 #[test]
 fn short_sac_run_on_hoppers_reward_learns() {
     let task = task_by_name("hopper").unwrap();
-    let mut config = zoo::preset::preset("Hopper-v5").sac_expert_config();
-    config.sac.hidden = vec![64, 64];
-    config.sac.learning_starts = 1000;
-    config.total_steps = 10_000;
-    config.steps_per_iteration = 1000;
+    let mut config = sac_expert(64, 1000, 10_000, 1000);
     config.eval_every = 1000;
     let dir = common::fresh_dir("offpolicy", "sac-expert");
     train_offpolicy(RunDir::open(&dir, false, false).unwrap(), task, None, config, 0, None, false, None).unwrap();
