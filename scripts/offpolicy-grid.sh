@@ -31,5 +31,10 @@ grid() {
   [ -n "$steps" ] || { echo "error: models/$env.toml's [bgail-sac] has no total_steps" >&2; exit 1; }
   nice -n 19 "$bin" experiment --env "$env" --algo bgail-sac,gail-sac --steps "$steps" --jobs "${JOBS:-1}" "$@"
 }
-for env in hopper halfcheetah walker2d ant; do grid "$env" --seeds 2 && grid "$env" --seeds 3; done
+# One grid a line: under `set -e` a stopped grid (exit 143) ends the script, where in an `&&` list
+# it would go on to the next task.
+for env in hopper halfcheetah walker2d ant; do
+  grid "$env" --seeds 2
+  grid "$env" --seeds 3
+done
 grid humanoid --seeds 1
