@@ -29,13 +29,9 @@ pub struct BufferArgs {
 }
 
 pub fn run(command: BufferCommand) -> Result<ExitCode> {
-    let (verb, args) = match &command {
-        BufferCommand::Pack(a) => ("packed", a),
-        BufferCommand::Unpack(a) => ("rebuilt", a),
-    };
-    let packed = match &command {
-        BufferCommand::Pack(_) => replay_pack::pack(&args.run)?,
-        BufferCommand::Unpack(_) => replay_pack::unpack(&args.run)?,
+    let (verb, args, packed) = match &command {
+        BufferCommand::Pack(a) => ("packed", a, replay_pack::pack(&a.run)?),
+        BufferCommand::Unpack(a) => ("rebuilt", a, replay_pack::unpack(&a.run)?),
     };
     let Packed { env_steps, transitions, replay_bytes, pack_bytes, replay_sha256 } = &packed;
     println!(

@@ -83,7 +83,7 @@ impl RunAtCheckpoint {
     /// Bytes of one transition in the replay file ([`ReplayBuffer`]'s record).
     fn record_bytes(&self) -> usize {
         let (w, a) = self.widths();
-        (2 * w + a + 2) * 4
+        crate::rl::replay::record_bytes(w, a)
     }
 
     /// The first env step whose action is the actor's, not the warm-up's.

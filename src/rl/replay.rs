@@ -40,6 +40,11 @@ pub struct Drawn {
     pub rows: usize,
 }
 
+/// Bytes of one transition in the buffer's file: obs, action, reward, next obs, terminal, as f32.
+pub fn record_bytes(obs_width: usize, act_dim: usize) -> usize {
+    (2 * obs_width + act_dim + 2) * 4
+}
+
 pub struct ReplayBuffer {
     obs_width: usize,
     act_dim: usize,
@@ -107,7 +112,7 @@ impl ReplayBuffer {
     }
 
     fn record_len(&self) -> usize {
-        2 * self.obs_width + self.act_dim + 2
+        record_bytes(self.obs_width, self.act_dim) / 4
     }
 
     /// Transitions held (at most the capacity).
