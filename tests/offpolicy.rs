@@ -197,9 +197,13 @@ fn a_run_resumed_from_its_packed_replay_buffer_ends_bit_identical() {
 }
 
 /// Without absorbing states (SAC on the env's reward), a fall is a terminal transition of its
-/// own, and the pack rebuilds those runs' replay files byte for byte too.
+/// own, and the pack rebuilds those runs' replay files byte for byte too. Packed in chunks (of
+/// 200 rows here, so that its 500 actor actions make two full chunks and a head of 100), it
+/// rebuilds the same file; packing again leaves the full chunks' files as they were, and a
+/// chunk that is missing, or another pack's, is refused by name.
 #[test]
 fn a_true_reward_runs_replay_buffer_unpacks_byte_for_byte() {
+    use zoo::imitation::replay_pack::{chunk_path, pack, pack_in_chunks, unpack};
     let task = task_by_name("hopper").unwrap();
     let mut config = sac_expert(32, 300, 800, 100);
     assert!(!config.absorbing);
@@ -209,14 +213,41 @@ fn a_true_reward_runs_replay_buffer_unpacks_byte_for_byte() {
     train_offpolicy(RunDir::open(&dir, false, false).unwrap(), task, None, config, 2, None, false, None).unwrap();
     let replay = replay_path(&dir);
     let made = std::fs::read(&replay).unwrap();
-    let packed = zoo::imitation::replay_pack::pack(&dir).unwrap();
+    let packed = pack(&dir).unwrap();
     assert_eq!((packed.env_steps, packed.transitions), (800, 800), "one transition a step");
+    assert!(!chunk_path(&dir, 0).exists(), "500 rows fit in the head of a default pack");
     std::fs::remove_file(&replay).unwrap();
-    zoo::imitation::replay_pack::unpack(&dir).unwrap();
+    unpack(&dir).unwrap();
     assert!(std::fs::read(&replay).unwrap() == made, "the rebuilt replay file differs");
     let record = 2 * 11 + 3 + 2;
     let terminal = made.chunks_exact(4).skip(record - 1).step_by(record).filter(|b| b == &1f32.to_le_bytes()).count();
     assert!(terminal > 0, "random actions make Hopper fall in 800 steps");
+
+    // In chunks: two full ones and the head; the same file rebuilt from them.
+    let single = packed.pack_bytes;
+    let chunked = pack_in_chunks(&dir, 200).unwrap();
+    assert!(chunk_path(&dir, 0).exists() && chunk_path(&dir, 1).exists() && !chunk_path(&dir, 2).exists());
+    assert!(chunked.pack_bytes > single && chunked.pack_bytes < single + 2000, "{chunked:?} against {single}");
+    let chunks: Vec<Vec<u8>> = (0..2).map(|i| std::fs::read(chunk_path(&dir, i)).unwrap()).collect();
+    std::fs::remove_file(&replay).unwrap();
+    assert_eq!(unpack(&dir).unwrap(), chunked);
+    assert!(std::fs::read(&replay).unwrap() == made, "the file rebuilt from chunks differs");
+    pack_in_chunks(&dir, 200).unwrap();
+    for (i, bytes) in chunks.iter().enumerate() {
+        assert!(&std::fs::read(chunk_path(&dir, i)).unwrap() == bytes, "packing again rewrote chunk {i}");
+    }
+
+    // Chunk 1 swapped for chunk 0 (the right run, the wrong rows), then missing: both refused.
+    std::fs::write(chunk_path(&dir, 1), &chunks[0]).unwrap();
+    let err = format!("{:#}", unpack(&dir).unwrap_err());
+    assert!(err.contains("chunk-001") && err.contains("is not the chunk"), "{err}");
+    std::fs::remove_file(chunk_path(&dir, 1)).unwrap();
+    let err = format!("{:#}", unpack(&dir).unwrap_err());
+    assert!(err.contains("chunk-001") && err.contains("carry it with the head"), "{err}");
+    assert!(std::fs::read(&replay).unwrap() == made, "a refused unpack touched the replay file");
+    // A pack in fewer chunks removes the ones it does not use.
+    pack(&dir).unwrap();
+    assert!(!chunk_path(&dir, 0).exists(), "the single-file pack left chunk 0 behind");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

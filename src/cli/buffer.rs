@@ -11,7 +11,9 @@ use zoo::imitation::replay_pack::{self, Packed};
 #[derive(Subcommand)]
 pub enum BufferCommand {
     /// Packs DIR/replay.bin, as far as DIR/last.safetensors reaches, into
-    /// DIR/replay.actions.safetensors: the actor's actions and the file's sha256.
+    /// DIR/replay.actions.safetensors: the actor's actions and the file's sha256 (past 100 000
+    /// actions, each full 100 000 in DIR/replay.actions.chunk-<i>.safetensors, left as they are
+    /// by later packs).
     Pack(BufferArgs),
     /// Rebuilds DIR/replay.bin from DIR/replay.actions.safetensors by stepping the env through
     /// the run's actions again; it is kept only if its sha256 is the packed one.

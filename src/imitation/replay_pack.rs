@@ -9,6 +9,13 @@
 //! fresh env through them, pushing what the loop pushed, and keeps the result only if its
 //! checksum is the packed one. A machine whose physics rounded differently says so, instead of
 //! resuming a run from a buffer that is not its own.
+//!
+//! The actions are split into chunks of a fixed number of rows ([`CHUNK_ROWS`]): each full chunk
+//! is a file of its own that later packs of the same run leave as it is, and the pack's head
+//! (`replay.actions.safetensors`) holds the rows after the last full chunk, the checksums of the
+//! chunks, and what the run must agree with. A run carried between machines many times (in git,
+//! say) then adds a chunk now and then and rewrites only its head, instead of rewriting all its
+//! actions each time: 2 M Humanoid steps are 136 MB of actions, and 6.8 MB a chunk.
 
 use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};
@@ -26,9 +33,17 @@ use crate::run::last_path;
 
 pub const FORMAT: &str = "zoo-replay-actions";
 
-/// The pack's file in a run folder.
+/// Rows of actions in a full chunk.
+pub const CHUNK_ROWS: usize = 100_000;
+
+/// The pack's head in a run folder.
 pub fn pack_path(dir: &Path) -> PathBuf {
     dir.join("replay.actions.safetensors")
+}
+
+/// The pack's full chunk `index` in a run folder.
+pub fn chunk_path(dir: &Path, index: usize) -> PathBuf {
+    dir.join(format!("replay.actions.chunk-{index:03}.safetensors"))
 }
 
 /// What a pack holds, and what it stands for.
@@ -86,6 +101,20 @@ impl RunAtCheckpoint {
         crate::rl::replay::record_bytes(w, a)
     }
 
+    /// What a pack's head and chunks must say of the run they belong to.
+    fn identity(&self) -> Vec<(String, String)> {
+        [
+            ("format", FORMAT.to_string()),
+            ("format_version", "1".to_string()),
+            ("env", self.task.spec().id.to_string()),
+            ("seed", self.seed.to_string()),
+            ("first_actor_step", self.first_actor_step().to_string()),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect()
+    }
+
     /// The first env step whose action is the actor's, not the warm-up's.
     fn first_actor_step(&self) -> u64 {
         (self.config.sac.learning_starts as u64).min(self.env_steps)
@@ -96,6 +125,12 @@ impl RunAtCheckpoint {
 /// [`pack_path`]. Transitions written past the checkpoint (by a run stopped later) are left out,
 /// as a resume would drop them.
 pub fn pack(dir: &Path) -> Result<Packed> {
+    pack_in_chunks(dir, CHUNK_ROWS)
+}
+
+/// [`pack`], with full chunks of `chunk_rows` rows.
+pub fn pack_in_chunks(dir: &Path, chunk_rows: usize) -> Result<Packed> {
+    ensure!(chunk_rows > 0, "a chunk holds at least one row");
     let run = RunAtCheckpoint::load(dir)?;
     let (width, act_dim) = run.widths();
     let replay = replay_path(dir);
@@ -134,33 +169,123 @@ pub fn pack(dir: &Path) -> Result<Packed> {
         run.env_steps
     );
     let replay_sha256 = format!("{:x}", sha.finalize());
-    let rows = (step - first) as usize;
-    let bytes: Vec<u8> = actions.iter().flat_map(|v| v.to_le_bytes()).collect();
-    let metadata = [
-        ("format", FORMAT.to_string()),
-        ("format_version", "1".to_string()),
-        ("env", run.task.spec().id.to_string()),
-        ("seed", run.seed.to_string()),
-        ("env_steps", run.env_steps.to_string()),
-        ("first_actor_step", first.to_string()),
-        ("replay_pushed", run.pushed.to_string()),
-        ("replay_sha256", replay_sha256.clone()),
-    ];
-    let view = TensorView::new(Dtype::F32, vec![rows, act_dim], &bytes).map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    let serialized = safetensors::serialize(
-        [("actions", view)],
-        &Some(metadata.into_iter().map(|(k, v)| (k.to_string(), v)).collect()),
-    )
-    .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let identity = run.identity();
+    let rows = actions.len() / act_dim;
+    let chunks = rows / chunk_rows;
+    let mut chunk_sha256 = Vec::new();
+    let mut pack_bytes = 0;
+    for index in 0..chunks {
+        let chunk = &actions[index * chunk_rows * act_dim..(index + 1) * chunk_rows * act_dim];
+        chunk_sha256.push(sha256_hex(&f32_bytes(chunk)));
+        pack_bytes += write_chunk(dir, index, chunk, act_dim, &identity)?;
+    }
+    // A chunk past the last full one is left from a pack taken further along (before the run
+    // was rolled back to an earlier checkpoint): it is not this pack's.
+    for index in chunks.. {
+        match std::fs::remove_file(chunk_path(dir, index)) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => break,
+            Err(e) => return Err(e).with_context(|| format!("removing {}", chunk_path(dir, index).display())),
+        }
+    }
+    let mut metadata = identity;
+    metadata.extend([
+        ("env_steps".to_string(), run.env_steps.to_string()),
+        ("replay_pushed".to_string(), run.pushed.to_string()),
+        ("replay_sha256".to_string(), replay_sha256.clone()),
+        ("chunk_rows".to_string(), chunk_rows.to_string()),
+        ("chunks".to_string(), chunks.to_string()),
+        ("chunk_sha256".to_string(), chunk_sha256.join(",")),
+    ]);
+    let head = &actions[chunks * chunk_rows * act_dim..];
+    let serialized = serialize_actions(head, act_dim, metadata)?;
     let out = pack_path(dir);
     write_atomic(&out, &serialized).with_context(|| format!("writing {} (nothing was replaced)", out.display()))?;
-    Ok(Packed {
-        env_steps: run.env_steps,
-        transitions: run.pushed,
-        replay_bytes,
-        pack_bytes: serialized.len() as u64,
-        replay_sha256,
-    })
+    pack_bytes += serialized.len() as u64;
+    Ok(Packed { env_steps: run.env_steps, transitions: run.pushed, replay_bytes, pack_bytes, replay_sha256 })
+}
+
+/// Writes full chunk `index` unless the file there already holds it (so that a committed
+/// chunk stays unchanged: the container's metadata is not written in a fixed order, so equal
+/// contents need not make equal bytes). Returns the file's size.
+fn write_chunk(dir: &Path, index: usize, chunk: &[f32], act_dim: usize, identity: &[(String, String)]) -> Result<u64> {
+    let path = chunk_path(dir, index);
+    let mut metadata = identity.to_vec();
+    metadata.push(("chunk".to_string(), index.to_string()));
+    if let Ok(held) = Checkpoint::load_as(&path, FORMAT) {
+        let same_meta = metadata.iter().all(|(k, v)| held.meta(k) == Some(v.as_str()));
+        let same_rows = held
+            .values("actions", chunk.len(), "")
+            .is_ok_and(|v| v.iter().zip(chunk).all(|(a, b)| *a == f64::from(*b)));
+        if same_meta && same_rows {
+            return Ok(std::fs::metadata(&path)?.len());
+        }
+    }
+    let serialized = serialize_actions(chunk, act_dim, metadata)?;
+    write_atomic(&path, &serialized).with_context(|| format!("writing {} (nothing was replaced)", path.display()))?;
+    Ok(serialized.len() as u64)
+}
+
+/// Rows of actions as the pack's container: an f32 tensor `actions` `[rows, act_dim]`.
+fn serialize_actions(actions: &[f32], act_dim: usize, metadata: Vec<(String, String)>) -> Result<Vec<u8>> {
+    let bytes = f32_bytes(actions);
+    let view = TensorView::new(Dtype::F32, vec![actions.len() / act_dim, act_dim], &bytes)
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    safetensors::serialize([("actions", view)], &Some(metadata.into_iter().collect()))
+        .map_err(|e| anyhow::anyhow!("{e:?}"))
+}
+
+fn f32_bytes(values: &[f32]) -> Vec<u8> {
+    values.iter().flat_map(|v| v.to_le_bytes()).collect()
+}
+
+fn sha256_hex(bytes: &[u8]) -> String {
+    format!("{:x}", Sha256::digest(bytes))
+}
+
+/// The head's and the chunks' actions, in order, each chunk checked against the head's
+/// checksum of it, and the chunks' bytes. A head without chunk metadata holds every row itself
+/// (an earlier zoo's pack).
+fn read_actions(
+    dir: &Path,
+    head: &Checkpoint,
+    identity: &[(String, String)],
+    rows: usize,
+    act_dim: usize,
+) -> Result<(Vec<f64>, u64)> {
+    let shown = pack_path(dir).display().to_string();
+    let meta = |k: &str| head.meta(k).with_context(|| format!("{shown} has no {k}"));
+    let (chunk_rows, chunks): (usize, usize) = match head.meta("chunks") {
+        None => (0, 0),
+        Some(n) => (meta("chunk_rows")?.parse()?, n.parse()?),
+    };
+    ensure!(
+        chunks * chunk_rows <= rows,
+        "{shown} counts {chunks} chunks of {chunk_rows} rows, more than the run's {rows} actions: it is corrupt"
+    );
+    let sums: Vec<&str> =
+        meta("chunk_sha256").map(|s| s.split(',').filter(|s| !s.is_empty()).collect()).unwrap_or_default();
+    ensure!(sums.len() == chunks, "{shown} has {} chunk checksums for {chunks} chunks: it is corrupt", sums.len());
+    let (mut actions, mut chunk_bytes) = (Vec::with_capacity(rows * act_dim), 0);
+    for (index, want) in sums.iter().enumerate() {
+        let path = chunk_path(dir, index);
+        let chunk_shown = path.display().to_string();
+        let chunk = Checkpoint::load_as(&path, FORMAT)
+            .with_context(|| format!("{shown} needs its chunk {chunk_shown}; carry it with the head"))?;
+        let values = chunk.values("actions", chunk_rows * act_dim, &chunk_shown)?;
+        let got = sha256_hex(&f32_bytes(&values.iter().map(|v| *v as f32).collect::<Vec<_>>()));
+        let ours = identity.iter().all(|(k, v)| chunk.meta(k) == Some(v.as_str()))
+            && chunk.meta("chunk") == Some(index.to_string().as_str());
+        ensure!(
+            got == *want && ours,
+            "{chunk_shown} is not the chunk {shown} was packed with (another run's, or an older pack's): pack the run \
+             again where its replay file is (`zoo buffer pack`)"
+        );
+        actions.extend_from_slice(values);
+        chunk_bytes += std::fs::metadata(&path)?.len();
+    }
+    actions.extend_from_slice(head.values("actions", (rows - chunks * chunk_rows) * act_dim, &shown)?);
+    Ok((actions, chunk_bytes))
 }
 
 /// Rebuilds the replay file of the run in `dir` from its pack, checks it against the packed
@@ -172,26 +297,29 @@ pub fn unpack(dir: &Path) -> Result<Packed> {
     let shown = path.display().to_string();
     let pack = Checkpoint::load_as(&path, FORMAT)?;
     let meta = |k: &str| pack.meta(k).with_context(|| format!("{shown} has no {k}"));
-    let agrees = [
-        ("env", run.task.spec().id.to_string()),
-        ("seed", run.seed.to_string()),
-        ("env_steps", run.env_steps.to_string()),
-        ("replay_pushed", run.pushed.to_string()),
-        ("first_actor_step", run.first_actor_step().to_string()),
-    ];
-    for (key, expected) in agrees {
+    let identity = run.identity();
+    let mut agrees = identity.clone();
+    agrees.extend([
+        ("env_steps".to_string(), run.env_steps.to_string()),
+        ("replay_pushed".to_string(), run.pushed.to_string()),
+    ]);
+    for (key, expected) in &agrees {
         let packed = meta(key)?;
         if packed != expected {
             bail!(
                 "{shown} was packed at {key} {packed}, but the checkpoint beside it has {expected}: pack it again \
-                 where the run's replay file is (`zoo replay pack`)"
+                 where the run's replay file is (`zoo buffer pack`)"
             );
         }
     }
     let rows = (run.env_steps - run.first_actor_step()) as usize;
-    let actions = pack.values("actions", rows * act_dim, &shown)?;
+    let (actions, chunk_bytes) = read_actions(dir, &pack, &identity, rows, act_dim)?;
     if let Some(i) = actions.iter().position(|v| !(-1.0..=1.0).contains(v)) {
-        bail!("{shown} holds {} at {i}, outside the squashed actions' [-1, 1]: it is corrupt", actions[i]);
+        bail!(
+            "{shown} holds {} at row {}, outside the squashed actions' [-1, 1]: it is corrupt",
+            actions[i],
+            i / act_dim
+        );
     }
     let expected_sha = meta("replay_sha256")?.to_string();
 
@@ -243,7 +371,7 @@ pub fn unpack(dir: &Path) -> Result<Packed> {
         env_steps: run.env_steps,
         transitions: run.pushed,
         replay_bytes: run.pushed * run.record_bytes() as u64,
-        pack_bytes: std::fs::metadata(&path)?.len(),
+        pack_bytes: std::fs::metadata(&path)?.len() + chunk_bytes,
         replay_sha256: expected_sha,
     })
 }
