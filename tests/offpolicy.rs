@@ -237,13 +237,17 @@ fn a_true_reward_runs_replay_buffer_unpacks_byte_for_byte() {
         assert!(&std::fs::read(chunk_path(&dir, i)).unwrap() == bytes, "packing again rewrote chunk {i}");
     }
 
-    // Chunk 1 swapped for chunk 0 (the right run, the wrong rows), then missing: both refused.
+    // Chunk 1 swapped for chunk 0 (the right run, the wrong rows), then cut short, then
+    // missing: each refused, by name.
     std::fs::write(chunk_path(&dir, 1), &chunks[0]).unwrap();
     let err = format!("{:#}", unpack(&dir).unwrap_err());
     assert!(err.contains("chunk-001") && err.contains("is not the chunk"), "{err}");
+    std::fs::write(chunk_path(&dir, 1), &chunks[1][..chunks[1].len() / 2]).unwrap();
+    let err = format!("{:#}", unpack(&dir).unwrap_err());
+    assert!(err.contains("chunk-001") && err.contains("truncated or corrupt"), "{err}");
     std::fs::remove_file(chunk_path(&dir, 1)).unwrap();
     let err = format!("{:#}", unpack(&dir).unwrap_err());
-    assert!(err.contains("chunk-001") && err.contains("carry it with the head"), "{err}");
+    assert!(err.contains("chunk-001") && err.contains("missing: carry it with the head"), "{err}");
     assert!(std::fs::read(&replay).unwrap() == made, "a refused unpack touched the replay file");
     // A pack in fewer chunks removes the ones it does not use.
     pack(&dir).unwrap();

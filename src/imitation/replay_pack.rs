@@ -270,8 +270,8 @@ fn read_actions(
     for (index, want) in sums.iter().enumerate() {
         let path = chunk_path(dir, index);
         let chunk_shown = path.display().to_string();
-        let chunk = Checkpoint::load_as(&path, FORMAT)
-            .with_context(|| format!("{shown} needs its chunk {chunk_shown}; carry it with the head"))?;
+        ensure!(path.exists(), "{shown} needs its chunk {chunk_shown}, which is missing: carry it with the head");
+        let chunk = Checkpoint::load_as(&path, FORMAT)?;
         let values = chunk.values("actions", chunk_rows * act_dim, &chunk_shown)?;
         let got = sha256_hex(&f32_bytes(&values.iter().map(|v| *v as f32).collect::<Vec<_>>()));
         let ours = identity.iter().all(|(k, v)| chunk.meta(k) == Some(v.as_str()))
