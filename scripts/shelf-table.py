@@ -49,7 +49,8 @@ for task, env_id in TASKS:
 HEADER = """# Shipped models
 
 Each imitation policy here is the median run of its task and algorithm under Figure 2's protocol
-(the middle of 5 seeds, 3 on Ant, by the 50-episode evaluation at the end of the run), trained
+(the middle of 5 seeds, 3 on Ant, by the 50-episode evaluation at the end of the run; the
+off-policy `bgail-sac` ones the middle of 3, at the off-policy grid's budget), trained
 from the 25 (Humanoid: 240) expert trajectories in `experts/`. Its run folder holds its learning
 curve (`metrics.csv`) and the 50-episode evaluation it shipped with (`eval.json`); the
 re-evaluation from another seed checks that the file still plays as recorded.
