@@ -365,14 +365,19 @@ impl Sac {
         let (rows, act_dim) = (batch.len(), self.actor.act_dim());
         let next_noise = normal_noise(rows, act_dim, rng)?;
         let noise = normal_noise(rows, act_dim, rng)?;
+        self.update_with_noise(batch, &next_noise, &noise)
+    }
 
-        let target = self.critic_target(batch, &next_noise)?;
+    /// [`Sac::update`] with its standard-normal noise given: `next_noise` for the next states'
+    /// actions in the critics' target, `noise` for the actor's on the batch's states.
+    pub fn update_with_noise(&mut self, batch: &SacBatch, next_noise: &Tensor, noise: &Tensor) -> Result<SacStats> {
+        let target = self.critic_target(batch, next_noise)?;
         let (critic_loss, mean_q) = self.critic_loss(batch, &target)?;
         let critic_params = Self::critic_params(&self.critic);
         descend(&critic_params, &mut self.critic_adam, &critic_loss)?;
 
         let live = batch.absorbing.as_ref().map(|rows| &rows.live);
-        let (actor_loss, log_prob) = self.actor_loss(&batch.obs, live, &noise)?;
+        let (actor_loss, log_prob) = self.actor_loss(&batch.obs, live, noise)?;
         let actor_params = Self::actor_params(&self.actor);
         descend(&actor_params, &mut self.actor_adam, &actor_loss)?;
 
@@ -765,5 +770,71 @@ mod tests {
         let got = to_f64(&squashed_log_prob(&t(&[u]), &t(&[0.0]), &t(&[0.0])).unwrap()).unwrap()[0];
         let want = -0.5 * u * u - 0.5 * (2.0 * std::f64::consts::PI).ln() - (4f64.ln() - 2.0 * u);
         assert!(got.is_finite() && (got - want).abs() < 1e-9, "{got} vs {want}");
+    }
+
+    /// Three gradient steps against Stable-Baselines3's own `SAC.train` on the same nets,
+    /// minibatches and reparameterisation noise (tests/fixtures/make_sac_reference.py): the
+    /// actor, both critics, their targets and the temperature after each step. SB3 takes the
+    /// temperature's step first and zoo last, from the same log-densities; its log-density's
+    /// tanh term adds 1e-6 inside the log, which moves nothing here beyond f32 rounding.
+    #[test]
+    fn three_updates_match_stable_baselines3() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/sac_sb3_reference.safetensors");
+        let fixture = candle_core::safetensors::load(path, &DEVICE).unwrap();
+        let values = |name: &str| -> Vec<f64> {
+            let t = fixture.get(name).unwrap_or_else(|| panic!("{name} is in the fixture"));
+            t.flatten_all().unwrap().to_dtype(DType::F64).unwrap().to_vec1().unwrap()
+        };
+        let f32s = |name: &str| -> Vec<f32> { values(name).into_iter().map(|v| v as f32).collect() };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let config = SacConfig {
+            hidden: vec![8, 8],
+            gamma: 0.99,
+            tau: 0.05,
+            batch: 16,
+            actor_lr: 3e-4,
+            critic_lr: 3e-4,
+            alpha_lr: 1e-3,
+            initial_alpha: 0.5,
+            ..SacConfig::default()
+        };
+        let mut sac = Sac::new(4, 2, config, &mut rng).unwrap();
+        sac.actor.net.set_particles(&[values("init.actor")]).unwrap();
+        let critics = [values("init.q0"), values("init.q1")];
+        sac.critic.q.set_particles(&critics).unwrap();
+        sac.critic.target.set_particles(&critics).unwrap();
+        let close = |got: &[f64], want: &[f64], what: &str| {
+            assert_eq!(got.len(), want.len(), "{what}");
+            let worst = got.iter().zip(want).map(|(g, w)| (g - w).abs()).fold(0.0, f64::max);
+            assert!(worst < 2e-6, "{what}: off by up to {worst}");
+        };
+        for step in 0..3 {
+            let at = |name: &str| format!("step{step}.{name}");
+            let discounts: Vec<f32> = f32s(&at("dones")).iter().map(|d| 0.99 * (1.0 - d)).collect();
+            let batch = SacBatch::new(
+                &f32s(&at("obs")),
+                &f32s(&at("actions")),
+                &f32s(&at("rewards")),
+                &f32s(&at("next_obs")),
+                &discounts,
+                16,
+            )
+            .unwrap();
+            let noise = |name: &str| Tensor::from_vec(f32s(&at(name)), (16, 2), &DEVICE).unwrap();
+            let before = flat(&sac.actor.net);
+            sac.update_with_noise(&batch, &noise("next_noise"), &noise("noise")).unwrap();
+            let after = flat(&sac.actor.net);
+            // Most actor parameters moved (those behind a ReLU unit dead on every row cannot), so
+            // the comparison below is not of two unmoved nets.
+            let moved = before.iter().zip(&after).filter(|(b, a)| (*b - *a).abs() > 1e-5).count();
+            assert!(moved * 2 > after.len(), "step {step}: {moved} of {} actor parameters moved", after.len());
+            close(&after, &values(&at("actor")), &format!("step {step}: actor"));
+            let (q, targets) = (sac.critic.q.particles().unwrap(), sac.critic.target.particles().unwrap());
+            for i in 0..2 {
+                close(&q[i], &values(&at(&format!("q{i}"))), &format!("step {step}: critic {i}"));
+                close(&targets[i], &values(&at(&format!("target{i}"))), &format!("step {step}: target {i}"));
+            }
+            close(&[sac.log_alpha], &values(&at("log_alpha")), &format!("step {step}: log alpha"));
+        }
     }
 }
