@@ -785,7 +785,7 @@ mod tests {
             let t = fixture.get(name).unwrap_or_else(|| panic!("{name} is in the fixture"));
             t.flatten_all().unwrap().to_dtype(DType::F64).unwrap().to_vec1().unwrap()
         };
-        let f32s = |name: &str| -> Vec<f32> { values(name).into_iter().map(|v| v as f32).collect() };
+        let values_f32 = |name: &str| f32s(&values(name));
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
         let config = SacConfig {
             hidden: vec![8, 8],
@@ -810,17 +810,17 @@ mod tests {
         };
         for step in 0..3 {
             let at = |name: &str| format!("step{step}.{name}");
-            let discounts: Vec<f32> = f32s(&at("dones")).iter().map(|d| 0.99 * (1.0 - d)).collect();
+            let discounts: Vec<f32> = values_f32(&at("dones")).iter().map(|d| 0.99 * (1.0 - d)).collect();
             let batch = SacBatch::new(
-                &f32s(&at("obs")),
-                &f32s(&at("actions")),
-                &f32s(&at("rewards")),
-                &f32s(&at("next_obs")),
+                &values_f32(&at("obs")),
+                &values_f32(&at("actions")),
+                &values_f32(&at("rewards")),
+                &values_f32(&at("next_obs")),
                 &discounts,
                 16,
             )
             .unwrap();
-            let noise = |name: &str| Tensor::from_vec(f32s(&at(name)), (16, 2), &DEVICE).unwrap();
+            let noise = |name: &str| Tensor::from_vec(values_f32(&at(name)), (16, 2), &DEVICE).unwrap();
             let before = flat(&sac.actor.net);
             sac.update_with_noise(&batch, &noise("next_noise"), &noise("noise")).unwrap();
             let after = flat(&sac.actor.net);
