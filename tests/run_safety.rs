@@ -455,8 +455,8 @@ fn resume_refuses_flags_that_contradict_the_run_and_takes_the_rest_from_its_chec
     }
 }
 
-/// The off-policy settings are a resumed run's too: --reward, --disc-every, --disc-lr and
-/// --gradient-penalty that disagree with it (0, no penalty, included) are refused, changing
+/// The off-policy settings are a resumed run's too: --reward, --disc-every, --updates-per-step,
+/// --disc-lr and --gradient-penalty that disagree with it (0, no penalty, included) are refused, changing
 /// nothing; a λ that is not a finite non-negative number is refused before a folder is made.
 #[test]
 fn offpolicy_resume_refuses_settings_that_contradict_the_run() {
@@ -465,16 +465,17 @@ fn offpolicy_resume_refuses_settings_that_contradict_the_run() {
     // 300 steps: under the preset's learning_starts, so no update runs and it takes a moment.
     let start = ["train", "--algo", "bgail-sac", "--steps", "300", "--workers", "1", "--out", dir];
     // Each setting is given, so that the contradictions below do not hang on the presets'.
-    let settings = ["--gradient-penalty", "10", "--disc-every", "2", "--reward", "logit"];
+    let settings = ["--gradient-penalty", "10", "--disc-every", "2", "--reward", "logit", "--updates-per-step", "2"];
     let out = zoo_cmd(&[&start[..], &settings[..]].concat()).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let before = snapshot(&run);
-    let contradictions: [(&[&str], &str); 5] = [
+    let contradictions: [(&[&str], &str); 6] = [
         (&["--gradient-penalty", "5"], "--gradient-penalty 5 contradicts the run"),
         (&["--gradient-penalty", "0"], "--gradient-penalty 0 contradicts the run"),
         (&["--reward", "cost"], "--reward cost contradicts the run"),
         (&["--disc-every", "4"], "--disc-every 4 contradicts the run"),
         (&["--disc-lr", "0.01"], "--disc-lr 0.01 contradicts the run"),
+        (&["--updates-per-step", "1"], "--updates-per-step 1 contradicts the run"),
     ];
     for (flags, expected) in contradictions {
         let args = [&["train", "--out", dir, "--resume", "--steps", "600"][..], flags].concat();

@@ -85,6 +85,10 @@ pub struct TrainArgs {
     /// Off-policy: one SVGD step every N env steps (default: the preset's).
     #[arg(long)]
     disc_every: Option<usize>,
+    /// Off-policy: SAC gradient steps per env step, the update-to-data ratio (default: the
+    /// preset's, 1).
+    #[arg(long)]
+    updates_per_step: Option<usize>,
     /// Off-policy: the particles' Adam learning rate (default: the preset's).
     #[arg(long)]
     disc_lr: Option<f64>,
@@ -372,6 +376,11 @@ fn run_offpolicy(args: &TrainArgs, dir: RunDir, algo: Algo) -> Result<ExitCode> 
             {
                 contradictions.push(("--disc-every", n.to_string(), config.disc_every.to_string()));
             }
+            if let Some(n) = args.updates_per_step
+                && n != config.sac.updates_per_step
+            {
+                contradictions.push(("--updates-per-step", n.to_string(), config.sac.updates_per_step.to_string()));
+            }
             if let Some(lr) = args.disc_lr
                 && lr != config.disc.lr
             {
@@ -433,6 +442,10 @@ fn run_offpolicy(args: &TrainArgs, dir: RunDir, algo: Algo) -> Result<ExitCode> 
             if let Some(n) = args.disc_every {
                 anyhow::ensure!(n >= 1, "--disc-every must be at least 1");
                 config.disc_every = n;
+            }
+            if let Some(n) = args.updates_per_step {
+                anyhow::ensure!(n >= 1, "--updates-per-step must be at least 1");
+                config.sac.updates_per_step = n;
             }
             if let Some(lr) = args.disc_lr {
                 config.disc.lr = lr;
