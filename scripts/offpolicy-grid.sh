@@ -11,10 +11,13 @@
 #
 # Stop it with SIGTERM; running this again, on any machine, resumes it (each cell's replay file
 # is kept beside its checkpoint, and carried between machines packed).
+#
+# A task whose preset changed after the grid began has its own build, in
+# results/<task>/offpolicy-BUILD (Hopper: its SAC takes two gradient steps per env step); the
+# others run on the grid's, results/offpolicy-BUILD.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
-bin=$(scripts/grid-build.sh results/offpolicy-BUILD)
 # An unfinished cell carried here from another machine has its replay buffer as a pack
 # (scripts/grid-snapshot.sh): rebuild its replay.bin, checked against the packed sha256.
 for pack in results/*/*/replay.actions.safetensors; do
@@ -29,6 +32,9 @@ grid() {
   local steps
   steps=$(awk -F' = ' '/^\[/ {in_section = ($0 == "[bgail-sac]")} in_section && /^total_steps/ {print $2; exit}' "models/$env.toml")
   [ -n "$steps" ] || { echo "error: models/$env.toml's [bgail-sac] has no total_steps" >&2; exit 1; }
+  local record=results/offpolicy-BUILD bin
+  [ -f "results/$env/offpolicy-BUILD" ] && record=results/$env/offpolicy-BUILD
+  bin=$(scripts/grid-build.sh "$record")
   nice -n 19 "$bin" experiment --env "$env" --algo bgail-sac,gail-sac --steps "$steps" --jobs "${JOBS:-1}" "$@"
 }
 # One grid a line: under `set -e` a stopped grid (exit 143) ends the script, where in an `&&` list

@@ -275,7 +275,8 @@ fn short_sac_run_on_hoppers_reward_learns() {
     println!("deterministic return every 1000 steps (the first before any update): {curve:?}");
     assert_eq!(curve.len(), 10);
     // Measured: 15 before any update; 161–184 from 2000 steps on at the presets' critic rate,
-    // 3e-4 (180–300 from 3000 steps on at 1e-3); one seed, noisy.
+    // 3e-4 (180–300 from 3000 steps on at 1e-3), one update per env step; 163–722 from 3000
+    // steps on at Hopper's two (215.9 at the end); one seed, noisy.
     let late = curve[7..].iter().copied().fold(f64::MIN, f64::max);
     assert!(curve[9] > 4.0 * curve[0] && late > 150.0, "{curve:?}");
 }
