@@ -7,6 +7,8 @@ the expert, its size, and the commands that evaluate, serve and render it.
 
 Re-evaluates each checkpoint over 50 episodes from NEW_EVAL_SEED (default 20261216).
 """
+import csv
+import glob
 import json
 import os
 import struct
@@ -25,6 +27,24 @@ def metadata(path):
         return json.loads(f.read(n)).get("__metadata__", {})
 
 
+def run_folder(task, cell, meta):
+    """The folder of the run a checkpoint came from: the grid's cell, or one moved to a variant
+    when the grid re-ran its task, told apart by the last deterministic return they recorded."""
+    candidates = [f"results/{task}/{cell}"] + sorted(
+        os.path.relpath(os.path.join(v, task, cell), ROOT)
+        for v in glob.glob(os.path.join(ROOT, "results", "variants", "*"))
+    )
+    for run in candidates:
+        metrics = os.path.join(ROOT, run, "metrics.csv")
+        if not os.path.exists(os.path.join(ROOT, run, "eval.json")) or not os.path.exists(metrics):
+            continue
+        with open(metrics) as f:
+            rows = list(csv.DictReader(f))
+        if rows and rows[-1]["eval_return"] == f"{float(meta['eval_return']):.3f}":
+            return run
+    sys.exit(f"no evaluated run folder of {task}/{cell} ends at the checkpoint's eval_return {meta['eval_return']}")
+
+
 rows = []
 for task, env_id in TASKS:
     expert = json.load(open(os.path.join(ROOT, "results", task, "expert.json")))
@@ -33,7 +53,7 @@ for task, env_id in TASKS:
         if not os.path.exists(os.path.join(ROOT, ckpt)):
             continue
         meta = metadata(os.path.join(ROOT, ckpt))
-        run = f"results/{task}/{algo}-s{meta['seed']}"
+        run = run_folder(task, f"{algo}-s{meta['seed']}", meta)
         recorded = json.load(open(os.path.join(ROOT, run, "eval.json")))
         out = subprocess.run([os.path.join(ROOT, "target/release/zoo"), "eval", "--checkpoint", ckpt, "--episodes", "50",
                               "--seed", seed, "--json"], cwd=ROOT, capture_output=True, text=True, check=True)
