@@ -306,6 +306,9 @@ struct Part<'a> {
     heading: &'static str,
     about: &'static str,
     results: Vec<&'a TaskResults>,
+    /// The tasks whose unfinished runs it names: its own, and a task whose runs of its
+    /// `columns` have none finished yet (the off-policy part leaves such a task out of its tables).
+    pending: Vec<&'a TaskResults>,
     /// The algorithms of its median-run and compute tables.
     columns: &'static [&'static str],
     /// Those of its steps-to-90% table and its curves.
@@ -320,7 +323,7 @@ struct Part<'a> {
 impl Part<'_> {
     fn markdown(&self) -> String {
         let unfinished: Vec<String> = self
-            .results
+            .pending
             .iter()
             .flat_map(|t| t.unfinished(self.columns).map(|r| format!("{} {} s{}", t.task.spec().name, r.algo, r.seed)))
             .collect();
@@ -373,6 +376,7 @@ pub fn write_report(root: &Path, out: &Path) -> Result<Vec<PathBuf>> {
             about: "Each algorithm at its own pairs per iteration (1000; 5000 on Ant and Humanoid; 50 000 for vanilla \
                     GAIL) for a budget of env steps: `zoo experiment`.",
             results: figure2.iter().collect(),
+            pending: figure2.iter().collect(),
             columns: &ON_POLICY,
             compared: &ON_POLICY,
             curves: "curves",
@@ -385,26 +389,14 @@ pub fn write_report(root: &Path, out: &Path) -> Result<Vec<PathBuf>> {
             about: "Every algorithm at 50 000 pairs per iteration for the GAIL paper's 501 iterations (1501 on \
                     Humanoid): `zoo experiment --protocol table1`, in `table1/`.",
             results: table1.iter().collect(),
+            pending: table1.iter().collect(),
             columns: &ON_POLICY,
             compared: &ON_POLICY,
             curves: "curves-table1",
             clipped: false,
         });
     }
-    let with_runs: Vec<&TaskResults> = figure2.iter().filter(|t| t.budget(&OFF_POLICY).is_some()).collect();
-    if !with_runs.is_empty() {
-        parts.push(Part {
-            heading: "Off-policy BGAIL",
-            about: "SAC generators on the particles' predictive reward (`bgail-sac`, K = 5; `gail-sac`, K = 1) \
-                        for a budget of env steps: `zoo experiment --algo bgail-sac,gail-sac`. Figure 2's tuned GAIL \
-                        and BGAIL are beside them in the steps table, and in the curves up to the off-policy budget.",
-            results: with_runs,
-            columns: &OFF_POLICY,
-            compared: &OFF_POLICY_AGAINST,
-            curves: "curves-offpolicy",
-            clipped: true,
-        });
-    }
+    parts.extend(offpolicy_part(&figure2));
     let mut md = String::from(
         "# Results\n\nWritten by `zoo report` from the `metrics.csv`, `eval.json` and `expert.json` files under this folder.\n\n",
     );
@@ -419,6 +411,24 @@ pub fn write_report(root: &Path, out: &Path) -> Result<Vec<PathBuf>> {
     write_atomic(&report, md.as_bytes()).with_context(|| format!("writing {}", report.display()))?;
     written.insert(0, report);
     Ok(written)
+}
+
+/// The off-policy runs (in Figure 2's folders) against Figure 2's tuned GAIL and BGAIL, up to
+/// each task's off-policy budget: the tasks with a finished off-policy run, if any.
+fn offpolicy_part(figure2: &[TaskResults]) -> Option<Part<'_>> {
+    let with_runs: Vec<&TaskResults> = figure2.iter().filter(|t| t.budget(&OFF_POLICY).is_some()).collect();
+    (!with_runs.is_empty()).then(|| Part {
+        heading: "Off-policy BGAIL",
+        about: "SAC generators on the particles' predictive reward (`bgail-sac`, K = 5; `gail-sac`, K = 1) \
+                    for a budget of env steps: `zoo experiment --algo bgail-sac,gail-sac`. Figure 2's tuned GAIL \
+                    and BGAIL are beside them in the steps table, and in the curves up to the off-policy budget.",
+        results: with_runs,
+        pending: figure2.iter().collect(),
+        columns: &OFF_POLICY,
+        compared: &OFF_POLICY_AGAINST,
+        curves: "curves-offpolicy",
+        clipped: true,
+    })
 }
 
 #[cfg(test)]
@@ -488,5 +498,20 @@ mod tests {
         assert!(!steps.contains("gail-vanilla"), "{steps}");
         let medians = table1(&[&hopper], &OFF_POLICY);
         assert!(medians.starts_with("| task (obs, act) | expert | gail-sac | bgail-sac |"), "{medians}");
+
+        // A task whose off-policy runs are all unfinished is out of the tables, but named.
+        let unfinished = Run { eval: None, ..run("gail-sac", vec![(50e3, 400.0)]) };
+        let cheetah = TaskResults {
+            task: envs::task_by_name("halfcheetah").unwrap(),
+            expert: evaluated(1000.0),
+            runs: vec![unfinished, run("bgail", vec![(100e3, 500.0)])],
+        };
+        let results = [hopper, cheetah];
+        let part = offpolicy_part(&results).unwrap();
+        assert_eq!(part.results.len(), 1);
+        let md = part.markdown();
+        assert!(md.contains("Left out, not finished yet: halfcheetah gail-sac s0."), "{md}");
+        assert!(!md.contains("| HalfCheetah-v5"), "{md}");
+        assert!(offpolicy_part(&results[1..]).is_none());
     }
 }
