@@ -119,6 +119,49 @@ fn a_killed_run_resumes_bit_identical_replay_buffer_included() {
     );
 }
 
+/// A finished run lengthened by a resume with a larger budget (what `zoo experiment` does to a
+/// shorter cell, and what Hopper's two-step cells were) ends as a run never stopped.
+#[test]
+fn a_finished_run_lengthened_by_a_resume_ends_bit_identical() {
+    let task = task_by_name("hopper").unwrap();
+    let demos = demos();
+    let (straight, short): (PathBuf, PathBuf) =
+        (common::fresh_dir("offpolicy", "straight-long"), common::fresh_dir("offpolicy", "short"));
+    train_offpolicy(RunDir::open(&straight, false, false).unwrap(), task, Some(&demos), small(), 3, None, false, None)
+        .unwrap();
+    let finished_early = OffPolicyConfig { total_steps: 700, ..small() };
+    train_offpolicy(
+        RunDir::open(&short, false, false).unwrap(),
+        task,
+        Some(&demos),
+        finished_early,
+        3,
+        None,
+        false,
+        None,
+    )
+    .unwrap();
+    assert_eq!(last_checkpoint(&short).meta("env_steps"), Some("700"));
+    let (a, b) = (last_checkpoint(&straight), resume_to_end(&short, &demos));
+    assert_eq!(b.meta("env_steps"), Some("1200"));
+    for (name, t) in &a.tensors {
+        assert!(t == &b.tensors[name], "{name} differs after the lengthening");
+    }
+    for (key, value) in &a.metadata {
+        if key != "wall_s" {
+            assert_eq!(Some(value.as_str()), b.meta(key), "{key}");
+        }
+    }
+    // The short run also evaluated where it ended (row 7): the rows agree but for that column.
+    let (a_rows, b_rows) = (without_wall(&straight), without_wall(&short));
+    assert_eq!(a_rows.len(), b_rows.len(), "rows lost or repeated");
+    let head = |r: &String| r.rsplit_once(',').map_or(r.clone(), |(h, _)| h.to_string());
+    for (i, (x, y)) in a_rows.iter().zip(&b_rows).enumerate() {
+        assert_eq!(head(x), head(y), "row {i}");
+    }
+    assert_eq!(std::fs::read(replay_path(&straight)).unwrap(), std::fs::read(replay_path(&short)).unwrap());
+}
+
 /// An unfinished run carried to another machine as its packed actions (`zoo buffer pack`), its
 /// replay file rebuilt there (`zoo buffer unpack`, or the resume itself), resumes to the end
 /// bit-identical to a run never stopped. A pack that does not rebuild the packed file is refused, leaving nothing in
