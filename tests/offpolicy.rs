@@ -69,6 +69,25 @@ fn without_wall(dir: &Path) -> Vec<String> {
         .collect()
 }
 
+/// Each metrics row without its last column, `eval_return`: a run stopped or ended early also
+/// evaluated where it stopped.
+fn without_eval(rows: &[String]) -> Vec<String> {
+    rows.iter().map(|r| r.rsplit_once(',').map_or(r.clone(), |(head, _)| head.to_string())).collect()
+}
+
+/// Two checkpoints hold the same tensors, bit for bit, and the same metadata but `wall_s`.
+fn assert_same_checkpoint(a: &Checkpoint, b: &Checkpoint) {
+    assert_eq!(a.tensors.keys().collect::<Vec<_>>(), b.tensors.keys().collect::<Vec<_>>());
+    for (name, t) in &a.tensors {
+        assert!(t == &b.tensors[name], "{name} differs");
+    }
+    for (key, value) in &a.metadata {
+        if key != "wall_s" {
+            assert_eq!(Some(value.as_str()), b.meta(key), "{key}");
+        }
+    }
+}
+
 #[test]
 fn a_killed_run_resumes_bit_identical_replay_buffer_included() {
     let task = task_by_name("hopper").unwrap();
@@ -91,21 +110,10 @@ fn a_killed_run_resumes_bit_identical_replay_buffer_included() {
     // A resume needs no settings: they come from the checkpoint.
     let (a, b) = (last_checkpoint(&straight), resume_to_end(&killed, &demos));
     assert_eq!(a.meta("env_steps"), Some("1200"));
-    assert_eq!(a.tensors.keys().collect::<Vec<_>>(), b.tensors.keys().collect::<Vec<_>>());
-    for (name, t) in &a.tensors {
-        assert!(t == &b.tensors[name], "{name} differs after the resume");
-    }
-    for (key, value) in &a.metadata {
-        if key != "wall_s" {
-            assert_eq!(Some(value.as_str()), b.meta(key), "{key}");
-        }
-    }
+    assert_same_checkpoint(&a, &b);
     // Row 5 of the stopped run also holds the evaluation made when it checkpointed there.
-    let without_eval = |rows: Vec<String>| -> Vec<String> {
-        rows.into_iter().map(|r| r.rsplit_once(',').map_or(r.clone(), |(head, _)| head.to_string())).collect()
-    };
     let (a_rows, b_rows) = (without_wall(&straight), without_wall(&killed));
-    assert_eq!(without_eval(a_rows.clone()), without_eval(b_rows.clone()), "rows lost or repeated");
+    assert_eq!(without_eval(&a_rows), without_eval(&b_rows), "rows lost or repeated");
     for (i, (x, y)) in a_rows.iter().zip(&b_rows).enumerate() {
         if i != 5 {
             assert_eq!(x, y);
@@ -144,21 +152,9 @@ fn a_finished_run_lengthened_by_a_resume_ends_bit_identical() {
     assert_eq!(last_checkpoint(&short).meta("env_steps"), Some("700"));
     let (a, b) = (last_checkpoint(&straight), resume_to_end(&short, &demos));
     assert_eq!(b.meta("env_steps"), Some("1200"));
-    for (name, t) in &a.tensors {
-        assert!(t == &b.tensors[name], "{name} differs after the lengthening");
-    }
-    for (key, value) in &a.metadata {
-        if key != "wall_s" {
-            assert_eq!(Some(value.as_str()), b.meta(key), "{key}");
-        }
-    }
+    assert_same_checkpoint(&a, &b);
     // The short run also evaluated where it ended (row 7): the rows agree but for that column.
-    let (a_rows, b_rows) = (without_wall(&straight), without_wall(&short));
-    assert_eq!(a_rows.len(), b_rows.len(), "rows lost or repeated");
-    let head = |r: &String| r.rsplit_once(',').map_or(r.clone(), |(h, _)| h.to_string());
-    for (i, (x, y)) in a_rows.iter().zip(&b_rows).enumerate() {
-        assert_eq!(head(x), head(y), "row {i}");
-    }
+    assert_eq!(without_eval(&without_wall(&straight)), without_eval(&without_wall(&short)), "rows differ");
     assert_eq!(std::fs::read(replay_path(&straight)).unwrap(), std::fs::read(replay_path(&short)).unwrap());
 }
 

@@ -86,7 +86,7 @@ pub struct TrainArgs {
     #[arg(long)]
     disc_every: Option<usize>,
     /// Off-policy: SAC gradient steps per env step, the update-to-data ratio (default: the
-    /// preset's, 1).
+    /// preset's: 2 on Hopper, 1 elsewhere).
     #[arg(long)]
     updates_per_step: Option<usize>,
     /// Off-policy: the particles' Adam learning rate (default: the preset's).
