@@ -14,26 +14,13 @@ import time
 
 import gymnasium as gym
 import torch
-from stable_baselines3 import SAC
+
+from sb3_settings import zoo_sac
 
 torch.set_num_threads(1)
 env_id, steps = sys.argv[1], int(sys.argv[2])
 env = gym.make(env_id)
-model = SAC(
-    "MlpPolicy",
-    env,
-    learning_rate=3e-4,
-    buffer_size=1_000_000,
-    learning_starts=1000,
-    batch_size=256,
-    tau=0.005,
-    gamma=0.99,
-    train_freq=1,
-    gradient_steps=1,
-    policy_kwargs=dict(net_arch=[256, 256]),
-    seed=0,
-    device="cpu",
-)
+model = zoo_sac(env, seed=0, learning_starts=1000)
 model.learn(1300)
 wall, cpu = time.perf_counter(), time.process_time()
 model.learn(steps, reset_num_timesteps=False)

@@ -23,6 +23,8 @@ import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_settings import zoo_sac
+
 ALPHA_LR = 1e-3
 EVAL_EVERY = 5000
 
@@ -72,23 +74,7 @@ def main():
     with open(metrics, "w") as f:
         f.write("env_steps,eval_return,wall_s\n")
     env, eval_env = gym.make(env_id), gym.make(env_id)
-    model = SacWithAlphaRate(
-        "MlpPolicy",
-        env,
-        learning_rate=3e-4,
-        buffer_size=1_000_000,
-        learning_starts=5000,
-        batch_size=256,
-        tau=0.005,
-        gamma=0.99,
-        train_freq=1,
-        gradient_steps=1,
-        ent_coef="auto_1.0",
-        target_entropy="auto",
-        policy_kwargs=dict(net_arch=[256, 256]),
-        seed=seed,
-        device="cpu",
-    )
+    model = zoo_sac(env, seed, learning_starts=5000, cls=SacWithAlphaRate)
     model.learn(steps, callback=Evaluate(eval_env, metrics, seed))
     returns, lengths = episodes(model, eval_env, 50, 1_000_000 + seed)
     summary = {
