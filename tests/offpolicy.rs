@@ -54,6 +54,20 @@ fn last_checkpoint(dir: &Path) -> Checkpoint {
     Checkpoint::load(&zoo::run::last_path(dir)).unwrap()
 }
 
+/// Starts a fresh Hopper run in `dir`, stopped after `stop_after` iterations if given;
+/// without `demos` it trains on the true reward.
+fn train_fresh(
+    dir: &Path,
+    demos: Option<&Demonstrations>,
+    config: OffPolicyConfig,
+    seed: u64,
+    stop_after: Option<usize>,
+) {
+    let task = task_by_name("hopper").unwrap();
+    train_offpolicy(RunDir::open(dir, false, false).unwrap(), task, demos, config, seed, None, false, stop_after)
+        .unwrap();
+}
+
 /// Resumes the run in `dir` to its end, with no settings (they come from its checkpoint).
 fn resume_to_end(dir: &Path, demos: &Demonstrations) -> Checkpoint {
     let task = task_by_name("hopper").unwrap();
@@ -90,15 +104,12 @@ fn assert_same_checkpoint(a: &Checkpoint, b: &Checkpoint) {
 
 #[test]
 fn a_killed_run_resumes_bit_identical_replay_buffer_included() {
-    let task = task_by_name("hopper").unwrap();
     let demos = demos();
     let (straight, killed): (PathBuf, PathBuf) =
         (common::fresh_dir("offpolicy", "straight"), common::fresh_dir("offpolicy", "killed"));
-    train_offpolicy(RunDir::open(&straight, false, false).unwrap(), task, Some(&demos), small(), 7, None, false, None)
-        .unwrap();
+    train_fresh(&straight, Some(&demos), small(), 7, None);
     // Stopped at iteration 5 with its checkpoint written...
-    train_offpolicy(RunDir::open(&killed, false, false).unwrap(), task, Some(&demos), small(), 7, None, false, Some(5))
-        .unwrap();
+    train_fresh(&killed, Some(&demos), small(), 7, Some(5));
     // ...then killed later: more transitions and rows written past that checkpoint.
     let replay = replay_path(&killed);
     let mut bytes = std::fs::read(&replay).unwrap();
@@ -131,24 +142,12 @@ fn a_killed_run_resumes_bit_identical_replay_buffer_included() {
 /// shorter cell, and what Hopper's two-step cells were) ends as a run never stopped.
 #[test]
 fn a_finished_run_lengthened_by_a_resume_ends_bit_identical() {
-    let task = task_by_name("hopper").unwrap();
     let demos = demos();
     let (straight, short): (PathBuf, PathBuf) =
         (common::fresh_dir("offpolicy", "straight-long"), common::fresh_dir("offpolicy", "short"));
-    train_offpolicy(RunDir::open(&straight, false, false).unwrap(), task, Some(&demos), small(), 3, None, false, None)
-        .unwrap();
+    train_fresh(&straight, Some(&demos), small(), 3, None);
     let finished_early = OffPolicyConfig { total_steps: 700, ..small() };
-    train_offpolicy(
-        RunDir::open(&short, false, false).unwrap(),
-        task,
-        Some(&demos),
-        finished_early,
-        3,
-        None,
-        false,
-        None,
-    )
-    .unwrap();
+    train_fresh(&short, Some(&demos), finished_early, 3, None);
     assert_eq!(last_checkpoint(&short).meta("env_steps"), Some("700"));
     let (a, b) = (last_checkpoint(&straight), resume_to_end(&short, &demos));
     assert_eq!(b.meta("env_steps"), Some("1200"));
@@ -164,15 +163,12 @@ fn a_finished_run_lengthened_by_a_resume_ends_bit_identical() {
 /// the replay file's place.
 #[test]
 fn a_run_resumed_from_its_packed_replay_buffer_ends_bit_identical() {
-    let task = task_by_name("hopper").unwrap();
     let demos = demos();
     let (straight, moved) = (common::fresh_dir("offpolicy", "pack-straight"), common::fresh_dir("offpolicy", "moved"));
-    train_offpolicy(RunDir::open(&straight, false, false).unwrap(), task, Some(&demos), small(), 7, None, false, None)
-        .unwrap();
+    train_fresh(&straight, Some(&demos), small(), 7, None);
     // Stopped at iteration 6 (600 env steps, 300 of them the actor's), then 100 more
     // transitions written past its checkpoint before it was killed.
-    train_offpolicy(RunDir::open(&moved, false, false).unwrap(), task, Some(&demos), small(), 7, None, false, Some(6))
-        .unwrap();
+    train_fresh(&moved, Some(&demos), small(), 7, Some(6));
     let replay = replay_path(&moved);
     let at_checkpoint = std::fs::read(&replay).unwrap();
     let mut bytes = at_checkpoint.clone();
@@ -243,13 +239,12 @@ fn a_run_resumed_from_its_packed_replay_buffer_ends_bit_identical() {
 #[test]
 fn a_true_reward_runs_replay_buffer_unpacks_byte_for_byte() {
     use zoo::imitation::replay_pack::{chunk_path, pack, pack_in_chunks, unpack};
-    let task = task_by_name("hopper").unwrap();
     let mut config = sac_expert(32, 300, 800, 100);
     assert!(!config.absorbing);
     config.sac.batch = 32;
     config.eval_every = 800;
     let dir = common::fresh_dir("offpolicy", "pack-true-reward");
-    train_offpolicy(RunDir::open(&dir, false, false).unwrap(), task, None, config, 2, None, false, None).unwrap();
+    train_fresh(&dir, None, config, 2, None);
     let replay = replay_path(&dir);
     let made = std::fs::read(&replay).unwrap();
     let packed = pack(&dir).unwrap();
@@ -299,11 +294,10 @@ fn a_true_reward_runs_replay_buffer_unpacks_byte_for_byte() {
 /// the initial actor's to several times it.
 #[test]
 fn short_sac_run_on_hoppers_reward_learns() {
-    let task = task_by_name("hopper").unwrap();
     let mut config = sac_expert(64, 1000, 10_000, 1000);
     config.eval_every = 1000;
     let dir = common::fresh_dir("offpolicy", "sac-expert");
-    train_offpolicy(RunDir::open(&dir, false, false).unwrap(), task, None, config, 0, None, false, None).unwrap();
+    train_fresh(&dir, None, config, 0, None);
     let rows = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
     let curve: Vec<f64> = rows
         .lines()
