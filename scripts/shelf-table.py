@@ -59,7 +59,12 @@ for task, env_id in TASKS:
                               "--seed", seed, "--json"], cwd=ROOT, capture_output=True, text=True, check=True)
         again = json.loads(out.stdout.strip().splitlines()[-1])
         size = os.path.getsize(os.path.join(ROOT, ckpt)) / 1e6
-        protocol = "Figure 2" if json.loads(meta.get("config", "{}")).get("protocol", "figure2") == "figure2" else "Table 1"
+        if algo.endswith("-sac"):
+            protocol = "off-policy"
+        elif json.loads(meta.get("config", "{}")).get("protocol", "figure2") == "figure2":
+            protocol = "Figure 2"
+        else:
+            protocol = "Table 1"
         rows.append(
             f"| {env_id} | {algo} | {protocol}: [`{run}`]({os.path.relpath(os.path.join(ROOT, run), os.path.join(ROOT, 'checkpoints'))}), "
             f"{int(meta['env_steps']) / 1e6:.2f} M steps | {recorded['mean']:.2f} ± {recorded['std']:.2f} "
@@ -68,9 +73,9 @@ for task, env_id in TASKS:
         )
 HEADER = """# Shipped models
 
-Each imitation policy here is the median run of its task and algorithm under Figure 2's protocol
-(the middle of 5 seeds, 3 on Ant, by the 50-episode evaluation at the end of the run; the
-off-policy `bgail-sac` ones the middle of 3, at the off-policy grid's budget), trained
+Each on-policy imitation policy here is the median run of its task and algorithm under Figure 2's
+protocol (the middle of 5 seeds, 3 on Ant, by the 50-episode evaluation at the end of the run),
+and each off-policy `bgail-sac` one the middle of 3 at the off-policy grid's budget; all trained
 from the 25 (Humanoid: 240) expert trajectories in `experts/`. Its run folder holds its learning
 curve (`metrics.csv`) and the 50-episode evaluation it shipped with (`eval.json`); the
 re-evaluation from another seed checks that the file still plays as recorded.
