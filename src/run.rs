@@ -257,6 +257,28 @@ pub fn stop_requested() -> Option<i32> {
     }
 }
 
+/// The stop request behind a child's end, if it ended by one. A signal sent to every process of
+/// a job (Slurm, a terminal's process group) reaches a child and this process together, but this
+/// process's handler runs on whichever of its threads the kernel picks, and that thread may be
+/// scheduled after the one that sees the child die. So a child ended by a stop signal waits up to
+/// [`SAME_REQUEST_MS`] for this process's own request; a child stopped alone is no stop of ours.
+pub fn stop_behind(status: &std::process::ExitStatus) -> Option<i32> {
+    use std::os::unix::process::ExitStatusExt;
+    let stop_signal = |s: i32| matches!(s, libc::SIGTERM | libc::SIGINT | PARENT_DIED);
+    let by_stop =
+        status.signal().is_some_and(stop_signal) || status.code().is_some_and(|c| c > 128 && stop_signal(c - 128));
+    let start = std::time::Instant::now();
+    loop {
+        if let Some(signal) = stop_requested() {
+            return Some(signal);
+        }
+        if !by_stop || start.elapsed() >= std::time::Duration::from_millis(SAME_REQUEST_MS) {
+            return None;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+}
+
 /// A child process for one run of a grid: in its own process group, so that a terminal's Ctrl-C
 /// reaches only the grid (which passes it on once), and sent [`PARENT_DIED`] if the grid dies,
 /// so that no run outlives the process that waits for it.

@@ -531,43 +531,81 @@ fn child_running(parent: u32, word: &str) -> Option<u32> {
     })
 }
 
-/// Slurm signals every process of a job. A stop that comes while a cell is being evaluated is
-/// a stop of the grid (exit 143), not a failed cell, and running the grid again evaluates it.
-#[test]
-fn sigterm_during_a_cells_evaluation_stops_the_grid_and_a_rerun_finishes_the_cell() {
-    let root = common::fresh_dir("safety", "stop-in-eval");
+/// A grid of one Hopper cell under `root`, trained, and being evaluated over `episodes`
+/// episodes; returns the grid and its `zoo eval` child.
+fn grid_in_its_cells_evaluation(root: &Path, episodes: &str) -> (Child, u32) {
     std::fs::create_dir_all(root.join("hopper")).unwrap();
-    // The expert's evaluation is done already; the cell's is long (100 000 episodes).
+    // The expert's evaluation is done already; the cell's is long.
     std::fs::write(root.join("hopper/expert.json"), r#"{"env":"Hopper-v5","episodes":1,"mean":3500.0,"std":0.0}"#)
         .unwrap();
-    let grid_args = |episodes: &str| {
-        let args = grid_of(&root, "gail", "1000", episodes);
-        let mut c = zoo_cmd(&args.iter().map(String::as_str).collect::<Vec<_>>());
-        c.stdout(Stdio::piped()).stderr(Stdio::piped());
-        c
-    };
-    let grid = grid_args("100000").spawn().unwrap();
+    let grid = grid_cmd(root, episodes).spawn().unwrap();
     let mut eval = None;
     wait_for("the cell's evaluation", Duration::from_secs(120), || {
         eval = child_running(grid.id(), "eval");
         eval.is_some()
     });
     std::thread::sleep(Duration::from_millis(300));
-    signal(grid.id(), libc::SIGTERM);
-    signal(eval.unwrap(), libc::SIGTERM);
-    let out = grid.wait_with_output().unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(128 + libc::SIGTERM), "{stderr}{}", String::from_utf8_lossy(&out.stdout));
-    assert!(stderr.contains("stopped by SIGTERM") && !stderr.contains("failed"), "{stderr}");
+    (grid, eval.unwrap())
+}
+
+fn grid_cmd(root: &Path, episodes: &str) -> Command {
+    let args = grid_of(root, "gail", "1000", episodes);
+    let mut c = zoo_cmd(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    c.stdout(Stdio::piped()).stderr(Stdio::piped());
+    c
+}
+
+/// Running the grid again evaluates the cell it stopped in, without training it again.
+fn rerun_finishes_the_cell(root: &Path) {
     let cell = root.join("hopper/gail-s0");
     assert!(!cell.join("eval.json").exists());
-
-    let out = grid_args("2").output().unwrap();
+    let out = grid_cmd(root, "2").output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let eval: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(cell.join("eval.json")).unwrap()).unwrap();
     assert_eq!(eval["episodes"], 2);
     assert_eq!(metric_rows(&cell), 1);
+}
+
+/// Slurm signals every process of a job, in no set order. A stop that comes while a cell is being
+/// evaluated is a stop of the grid (exit 143), not a failed cell, whichever process the signal
+/// reaches first (the child's death may be seen before the grid's own handler has run), and
+/// running the grid again evaluates it.
+#[test]
+fn sigterm_during_a_cells_evaluation_stops_the_grid_and_a_rerun_finishes_the_cell() {
+    for (order, child_first) in [("grid first", false), ("evaluation first", true)] {
+        let root = common::fresh_dir("safety", &format!("stop-in-eval-{}", order.replace(' ', "-")));
+        let (grid, eval) = grid_in_its_cells_evaluation(&root, "100000");
+        if child_first {
+            signal(eval, libc::SIGTERM);
+            // The evaluation is dead well before the grid hears of the stop.
+            std::thread::sleep(Duration::from_millis(300));
+            signal(grid.id(), libc::SIGTERM);
+        } else {
+            signal(grid.id(), libc::SIGTERM);
+            signal(eval, libc::SIGTERM);
+        }
+        let out = grid.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert_eq!(out.status.code(), Some(128 + libc::SIGTERM), "{order}: {stderr}{stdout}");
+        assert!(stderr.contains("stopped by SIGTERM") && !stderr.contains("failed"), "{order}: {stderr}");
+        rerun_finishes_the_cell(&root);
+    }
+}
+
+/// An evaluation stopped alone, with no stop of the grid, is a failed cell that says what ended
+/// it; the cell's checkpoint stays, and running the grid again evaluates it.
+#[test]
+fn an_evaluation_killed_alone_fails_its_cell_naming_the_signal() {
+    let root = common::fresh_dir("safety", "eval-killed-alone");
+    let (grid, eval) = grid_in_its_cells_evaluation(&root, "100000");
+    signal(eval, libc::SIGTERM);
+    let out = grid.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("1 of 1 runs failed") && stderr.contains("SIGTERM"), "{stderr}");
+    rerun_finishes_the_cell(&root);
 }
 
 /// Where nothing would look at a stop request (behaviour cloning, rebuilding demonstrations,

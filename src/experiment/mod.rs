@@ -237,7 +237,7 @@ impl Runner {
             (Some(c), _) if c > 128 => return Err(stopped(c - 128).into()),
             // Killed by the stop signal before it could stop cleanly (while loading, say): it
             // had nothing to save, and the cell resumes as it stands.
-            (None, Some(signal)) if crate::run::stop_requested().is_some() => return Err(stopped(signal).into()),
+            (None, Some(signal)) if crate::run::stop_behind(&status).is_some() => return Err(stopped(signal).into()),
             _ => bail!("{}: training failed ({status}); see {}", cell.label(), dir.join("train.log").display()),
         }
         self.evaluate(&dir.join("last.safetensors"), &dir.join("eval.json"))?;
@@ -272,14 +272,14 @@ impl Runner {
         command.args(["eval", "--checkpoint", &ckpt, "--episodes", &episodes, "--workers", "1", "--json"]);
         let output = crate::run::output_passing_stop(command.stdin(Stdio::null()))
             .with_context(|| format!("starting {}", self.zoo.display()))?;
-        if let Some(signal) = crate::run::stop_requested() {
+        if let Some(signal) = crate::run::stop_behind(&output.status) {
             let iteration = trained_iterations(&checkpoint.with_file_name("metrics.csv")).unwrap_or(0);
             return Err(RunError::Stopped { signal, iteration }.into());
         }
         let stdout = String::from_utf8_lossy(&output.stdout);
         let line = stdout.lines().last().unwrap_or_default();
         if !output.status.success() || serde_json::from_str::<serde_json::Value>(line).is_err() {
-            bail!("evaluating {ckpt} failed: {}", String::from_utf8_lossy(&output.stderr).trim());
+            bail!("evaluating {ckpt} failed ({}): {}", output.status, String::from_utf8_lossy(&output.stderr).trim());
         }
         write_atomic(out, format!("{line}\n").as_bytes()).with_context(|| format!("writing {}", out.display()))
     }
