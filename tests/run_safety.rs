@@ -275,21 +275,23 @@ fn long_grid(root: &Path) -> Child {
 
 #[test]
 fn sigterm_to_a_grid_stops_its_cells_resumably_and_a_killed_grid_leaves_no_cell_running() {
-    for sig in [libc::SIGTERM, libc::SIGKILL] {
-        let root = common::fresh_dir("safety", &format!("grid-{sig}"));
+    // The grid signalled, the grid killed, and the cell alone signalled: a grid whose cell was
+    // stopped does not end as done, even when it was not itself asked to stop.
+    for (sig, to_the_cell) in [(libc::SIGTERM, false), (libc::SIGKILL, false), (libc::SIGTERM, true)] {
+        let root = common::fresh_dir("safety", &format!("grid-{sig}-{to_the_cell}"));
         let cell = root.join("hopper/gail-s0");
         let mut grid = long_grid(&root);
         wait_for("the cell's rows", Duration::from_secs(120), || metric_rows(&cell) >= 2);
         let cells = children_of(grid.id());
         assert_eq!(cells.len(), 1, "one zoo train per running cell: {cells:?}");
-        signal(grid.id(), sig);
+        signal(if to_the_cell { cells[0] } else { grid.id() }, sig);
         let status = grid.wait().unwrap();
         wait_for("the cell to end", Duration::from_secs(10), || !alive(cells[0]));
         if sig == libc::SIGTERM {
-            assert_eq!(status.code(), Some(128 + libc::SIGTERM));
             let mut stderr = String::new();
             let _ = grid.stderr.take().unwrap().read_to_string(&mut stderr);
-            assert!(stderr.contains("stopped by SIGTERM") && stderr.contains("resume"), "{stderr}");
+            assert_eq!(status.code(), Some(128 + libc::SIGTERM), "{stderr}");
+            assert!(stderr.contains("stopped by SIGTERM: 1 runs") && stderr.contains("resume"), "{stderr}");
         }
         // Stopped cleanly either way (the killed grid's cell got SIGTERM from the kernel): its
         // checkpoint is at its last row, and it has not been evaluated as done.

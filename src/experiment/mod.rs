@@ -310,7 +310,8 @@ impl Runner {
         }
         let _section = crate::run::clean_stop_section();
         let queue = Mutex::new(cells.iter().enumerate().collect::<VecDeque<_>>());
-        let (failures, busy, stopped) = (Mutex::new(Vec::new()), Mutex::new(Vec::new()), Mutex::new(0));
+        // `stopped`: the signal that stopped each cell stopped with its checkpoint written.
+        let (failures, busy, stopped) = (Mutex::new(Vec::new()), Mutex::new(Vec::new()), Mutex::new(Vec::new()));
         let unsupported: Mutex<Option<anyhow::Error>> = Mutex::new(None);
         let start = Instant::now();
         std::thread::scope(|s| {
@@ -356,7 +357,7 @@ impl Runner {
                                 // Every cell would fail alike: the grid stops with the reason.
                                 Some(RunError::LockUnsupported { .. }) => *unsupported.lock().unwrap() = Some(e),
                                 Some(RunError::Busy { .. }) => busy.lock().unwrap().push(cell.label()),
-                                Some(RunError::Stopped { .. }) => *stopped.lock().unwrap() += 1,
+                                Some(RunError::Stopped { signal, .. }) => stopped.lock().unwrap().push(*signal),
                                 _ => failures.lock().unwrap().push(format!(
                                     "{}: {}",
                                     cell.label(),
@@ -375,8 +376,10 @@ impl Runner {
         if !failures.is_empty() {
             bail!("{} of {} runs failed:\n  {}", failures.len(), cells.len(), failures.join("\n  "));
         }
-        if let Some(signal) = crate::run::stop_requested() {
-            return Err(RunError::GridStopped { signal, stopped: stopped.into_inner().unwrap() }.into());
+        // A cell stopped by a signal to it alone is unfinished too: the grid does not end as done.
+        let stopped = stopped.into_inner().unwrap();
+        if let Some(signal) = crate::run::stop_requested().or(stopped.first().copied()) {
+            return Err(RunError::GridStopped { signal, stopped: stopped.len() }.into());
         }
         let busy = busy.into_inner().unwrap();
         if !busy.is_empty() {
