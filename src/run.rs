@@ -257,28 +257,6 @@ pub fn stop_requested() -> Option<i32> {
     }
 }
 
-/// The stop request behind a child's end, if it ended by one. A signal sent to every process of
-/// a job (Slurm, a terminal's process group) reaches a child and this process together, but this
-/// process's handler runs on whichever of its threads the kernel picks, and that thread may be
-/// scheduled after the one that sees the child die. So a child ended by a stop signal waits up to
-/// [`SAME_REQUEST_MS`] for this process's own request; a child stopped alone is no stop of ours.
-pub fn stop_behind(status: &std::process::ExitStatus) -> Option<i32> {
-    use std::os::unix::process::ExitStatusExt;
-    let stop_signal = |s: i32| matches!(s, libc::SIGTERM | libc::SIGINT | PARENT_DIED);
-    let by_stop =
-        status.signal().is_some_and(stop_signal) || status.code().is_some_and(|c| c > 128 && stop_signal(c - 128));
-    let start = std::time::Instant::now();
-    loop {
-        if let Some(signal) = stop_requested() {
-            return Some(signal);
-        }
-        if !by_stop || start.elapsed() >= std::time::Duration::from_millis(SAME_REQUEST_MS) {
-            return None;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(10));
-    }
-}
-
 /// A child process for one run of a grid: in its own process group, so that a terminal's Ctrl-C
 /// reaches only the grid (which passes it on once), and sent [`PARENT_DIED`] if the grid dies,
 /// so that no run outlives the process that waits for it.
@@ -304,11 +282,13 @@ pub fn run_child(program: &Path) -> std::process::Command {
 }
 
 /// Waits for a child, passing a stop request on to it once (as SIGTERM), so that it can stop
-/// cleanly and the caller can wait for it.
+/// cleanly and the caller can wait for it. Once it returns, a stop request that ended the child
+/// and this process together is visible to [`stop_requested`] (see [`await_own_stop`]).
 pub fn wait_passing_stop(child: &mut std::process::Child) -> std::io::Result<std::process::ExitStatus> {
     let mut passed = false;
     loop {
         if let Some(status) = child.try_wait()? {
+            await_own_stop(&status);
             return Ok(status);
         }
         if !passed && stop_requested().is_some() {
@@ -339,6 +319,22 @@ pub fn output_passing_stop(command: &mut std::process::Command) -> std::io::Resu
     let status = wait_passing_stop(&mut child)?;
     let join = |h: std::thread::JoinHandle<Vec<u8>>| h.join().unwrap_or_default();
     Ok(std::process::Output { status, stdout: join(stdout), stderr: join(stderr) })
+}
+
+/// A signal sent to every process of a job (Slurm, a terminal's process group) reaches a child
+/// and this process together, but this process's handler runs on whichever of its threads the
+/// kernel picks, and that thread may be scheduled after the one that sees the child die. So after
+/// a child ended by a stop signal (killed by it, or exiting 128 + it), this waits up to
+/// [`SAME_REQUEST_MS`] for this process's own request; a child stopped alone costs that second.
+fn await_own_stop(status: &std::process::ExitStatus) {
+    use std::os::unix::process::ExitStatusExt;
+    let stop_signal = |s: i32| matches!(s, libc::SIGTERM | libc::SIGINT | PARENT_DIED);
+    let by_stop =
+        status.signal().is_some_and(stop_signal) || status.code().is_some_and(|c| c > 128 && stop_signal(c - 128));
+    let start = std::time::Instant::now();
+    while by_stop && stop_requested().is_none() && start.elapsed() < std::time::Duration::from_millis(SAME_REQUEST_MS) {
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
 }
 
 /// `<dir>/ckpt-<iteration>.safetensors`: a checkpoint kept for the learning curve.

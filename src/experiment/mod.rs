@@ -237,7 +237,7 @@ impl Runner {
             (Some(c), _) if c > 128 => return Err(stopped(c - 128).into()),
             // Killed by the stop signal before it could stop cleanly (while loading, say): it
             // had nothing to save, and the cell resumes as it stands.
-            (None, Some(signal)) if crate::run::stop_behind(&status).is_some() => return Err(stopped(signal).into()),
+            (None, Some(signal)) if crate::run::stop_requested().is_some() => return Err(stopped(signal).into()),
             _ => bail!("{}: training failed ({status}); see {}", cell.label(), dir.join("train.log").display()),
         }
         self.evaluate(&dir.join("last.safetensors"), &dir.join("eval.json"))?;
@@ -272,7 +272,7 @@ impl Runner {
         command.args(["eval", "--checkpoint", &ckpt, "--episodes", &episodes, "--workers", "1", "--json"]);
         let output = crate::run::output_passing_stop(command.stdin(Stdio::null()))
             .with_context(|| format!("starting {}", self.zoo.display()))?;
-        if let Some(signal) = crate::run::stop_behind(&output.status) {
+        if let Some(signal) = crate::run::stop_requested() {
             let iteration = trained_iterations(&checkpoint.with_file_name("metrics.csv")).unwrap_or(0);
             return Err(RunError::Stopped { signal, iteration }.into());
         }
