@@ -1,0 +1,97 @@
+"""Where an imitator's gait still differs from the expert's, and what its particles make of it.
+
+    zoo demos --checkpoint RUN/last.safetensors --episodes 5 --out /tmp/imitator.safetensors
+    zoo serve --checkpoints DIR --addr 127.0.0.1:8091        # DIR/<model>.safetensors is RUN's
+    python3 scripts/gait-probe.py EXPERT_DEMOS /tmp/imitator.safetensors MODEL [URL] [VEL_INDEX]
+
+Both files are zoo demonstrations (`zoo demos`); the imitator's are its deterministic episodes.
+It prints, for each, the mean forward velocity (observation coordinate VEL_INDEX, default 8:
+qvel[0] on Walker2d and HalfCheetah, whose observations start with qpos[1:]), the control
+magnitude sum a^2, the share of action entries at the bounds (|a| >= 0.999) and the reward per
+step (the episodes' returns over their pairs). Then the served predictive cost on each side's pairs, and on edited pairs: the expert's
+actions pulled off the bounds, and each side's velocity coordinate moved by the gap between the
+two. How much of the cost gap an edit closes says how much the particles lean on that feature.
+Standard library only.
+"""
+
+import array
+import json
+import random
+import statistics as st
+import struct
+import sys
+import urllib.request
+
+
+def load_demos(path):
+    """The file's tensors as lists of rows."""
+    raw = open(path, "rb").read()
+    n = struct.unpack("<Q", raw[:8])[0]
+    header = json.loads(raw[8 : 8 + n])
+    out = {}
+    for name, t in header.items():
+        if name == "__metadata__":
+            continue
+        if t["dtype"] != "F64":
+            sys.exit(f"{path}: {name} is {t['dtype']}; zoo demonstrations are F64")
+        a, b = t["data_offsets"]
+        flat = array.array("d")
+        flat.frombytes(raw[8 + n + a : 8 + n + b])
+        width = t["shape"][1] if len(t["shape"]) == 2 else 1
+        out[name] = [list(flat[i : i + width]) for i in range(0, len(flat), width)]
+    return out
+
+
+def served_cost(url, model, obs, actions):
+    """The predictive cost (1/K) sum_k log D_k of each pair, asked in batches the server takes."""
+    costs = []
+    for i in range(0, len(obs), 2000):
+        body = json.dumps({"model": model, "obs": obs[i : i + 2000], "actions": actions[i : i + 2000]})
+        request = urllib.request.Request(f"{url}/cost", data=body.encode())
+        costs += json.load(urllib.request.urlopen(request))["cost"]
+    return st.mean(costs)
+
+
+def gait(name, demos, vel):
+    actions = [x for row in demos["actions"] for x in row]
+    print(
+        f"{name:>9}: {len(demos['obs'])} pairs, velocity {st.mean(o[vel] for o in demos['obs']):.3f}, "
+        f"sum a^2 {st.mean(sum(x * x for x in a) for a in demos['actions']):.3f}, "
+        f"at the bounds {sum(abs(x) >= 0.999 for x in actions) / len(actions):.3f}, "
+        f"reward per step {sum(r[0] for r in demos['episode_returns']) / len(demos['obs']):.3f}"
+    )
+
+
+def main():
+    if len(sys.argv) < 4:
+        sys.exit(__doc__)
+    expert, imitator, model = load_demos(sys.argv[1]), load_demos(sys.argv[2]), sys.argv[3]
+    url = sys.argv[4] if len(sys.argv) > 4 else "http://127.0.0.1:8091"
+    vel = int(sys.argv[5]) if len(sys.argv) > 5 else 8
+    gait("expert", expert, vel)
+    gait("imitator", imitator, vel)
+
+    # As many expert pairs as the imitator has, drawn without replacement, so both means weigh alike.
+    random.seed(0)
+    rows = random.sample(range(len(expert["obs"])), min(len(expert["obs"]), len(imitator["obs"])))
+    eo, ea = [expert["obs"][i] for i in rows], [expert["actions"][i] for i in rows]
+    io, ia = imitator["obs"], imitator["actions"]
+    dv = st.mean(o[vel] for o in eo) - st.mean(o[vel] for o in io)
+
+    def moved(obs, by):
+        return [o[:vel] + [o[vel] + by] + o[vel + 1 :] for o in obs]
+
+    ce, ci = served_cost(url, model, eo, ea), served_cost(url, model, io, ia)
+    print(f"cost: expert {ce:.3f}, imitator {ci:.3f} (gap {ci - ce:.3f}); share of the gap each edit closes:")
+    edits = [
+        ("expert actions x0.95", served_cost(url, model, eo, [[0.95 * x for x in a] for a in ea]), ce),
+        ("expert actions clipped to 0.95", served_cost(url, model, eo, [[max(-0.95, min(0.95, x)) for x in a] for a in ea]), ce),
+        (f"imitator velocity {dv:+.3f}", served_cost(url, model, moved(io, dv), ia), ci),
+        (f"expert velocity {-dv:+.3f}", served_cost(url, model, moved(eo, -dv), ea), ce),
+    ]
+    for name, cost, before in edits:
+        print(f"  {name:>32}: {cost:.3f} ({abs(cost - before) / abs(ci - ce):.0%})")
+
+
+if __name__ == "__main__":
+    main()
