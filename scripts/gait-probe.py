@@ -1,16 +1,17 @@
 """Where an imitator's gait still differs from the expert's, and what its particles make of it.
 
-    zoo demos --checkpoint RUN/last.safetensors --episodes 5 --out /tmp/imitator.safetensors
+    zoo demos --checkpoint RUN/last.safetensors --episodes 5 --out IMITATOR.safetensors
     zoo serve --checkpoints DIR --addr 127.0.0.1:8091        # DIR/<model>.safetensors is RUN's
-    python3 scripts/gait-probe.py EXPERT_DEMOS /tmp/imitator.safetensors MODEL [URL] [VEL_INDEX]
+    python3 scripts/gait-probe.py EXPERT_DEMOS IMITATOR.safetensors MODEL [URL] [VEL_INDEX]
 
 Both files are zoo demonstrations (`zoo demos`); the imitator's are its deterministic episodes.
 It prints, for each, the mean forward velocity (observation coordinate VEL_INDEX, default 8:
 qvel[0] on Walker2d and HalfCheetah, whose observations start with qpos[1:]), the control
 magnitude sum a^2, the share of action entries at the bounds (|a| >= 0.999) and the reward per
-step (the episodes' returns over their pairs). Then the served predictive cost on each side's pairs, and on edited pairs: the expert's
-actions pulled off the bounds, and each side's velocity coordinate moved by the gap between the
-two. How much of the cost gap an edit closes says how much the particles lean on that feature.
+step (the episodes' returns over their pairs). Then the served predictive cost on each side's
+pairs, and on edited pairs: the expert's actions pulled off the bounds, and each side's velocity
+coordinate moved by the gap between the two. How much of the cost gap an edit closes says how
+much the particles lean on that feature.
 Standard library only.
 """
 
@@ -46,19 +47,20 @@ def served_cost(url, model, obs, actions):
     """The predictive cost (1/K) sum_k log D_k of each pair, asked in batches the server takes."""
     costs = []
     for i in range(0, len(obs), 2000):
-        body = json.dumps({"model": model, "obs": obs[i : i + 2000], "actions": actions[i : i + 2000]})
-        request = urllib.request.Request(f"{url}/cost", data=body.encode())
+        batch = {"model": model, "obs": obs[i : i + 2000], "actions": actions[i : i + 2000]}
+        request = urllib.request.Request(f"{url}/cost", data=json.dumps(batch).encode())
         costs += json.load(urllib.request.urlopen(request))["cost"]
     return st.mean(costs)
 
 
 def gait(name, demos, vel):
-    actions = [x for row in demos["actions"] for x in row]
+    obs, actions = demos["obs"], demos["actions"]
+    entries = [x for row in actions for x in row]
     print(
-        f"{name:>9}: {len(demos['obs'])} pairs, velocity {st.mean(o[vel] for o in demos['obs']):.3f}, "
-        f"sum a^2 {st.mean(sum(x * x for x in a) for a in demos['actions']):.3f}, "
-        f"at the bounds {sum(abs(x) >= 0.999 for x in actions) / len(actions):.3f}, "
-        f"reward per step {sum(r[0] for r in demos['episode_returns']) / len(demos['obs']):.3f}"
+        f"{name:>9}: {len(obs)} pairs, velocity {st.mean(o[vel] for o in obs):.3f}, "
+        f"sum a^2 {st.mean(sum(x * x for x in a) for a in actions):.3f}, "
+        f"at the bounds {sum(abs(x) >= 0.999 for x in entries) / len(entries):.3f}, "
+        f"reward per step {sum(r[0] for r in demos['episode_returns']) / len(obs):.3f}"
     )
 
 
@@ -71,7 +73,7 @@ def main():
     gait("expert", expert, vel)
     gait("imitator", imitator, vel)
 
-    # As many expert pairs as the imitator has, drawn without replacement, so both means weigh alike.
+    # As many expert pairs as the imitator has, drawn without replacement: both means weigh alike.
     random.seed(0)
     rows = random.sample(range(len(expert["obs"])), min(len(expert["obs"]), len(imitator["obs"])))
     eo, ea = [expert["obs"][i] for i in rows], [expert["actions"][i] for i in rows]
@@ -81,16 +83,20 @@ def main():
     def moved(obs, by):
         return [o[:vel] + [o[vel] + by] + o[vel + 1 :] for o in obs]
 
-    ce, ci = served_cost(url, model, eo, ea), served_cost(url, model, io, ia)
-    print(f"cost: expert {ce:.3f}, imitator {ci:.3f} (gap {ci - ce:.3f}); share of the gap each edit closes:")
+    def cost(obs, actions):
+        return served_cost(url, model, obs, actions)
+
+    ce, ci = cost(eo, ea), cost(io, ia)
+    print(f"cost: expert {ce:.3f}, imitator {ci:.3f} (gap {ci - ce:.3f}); each edit closes:")
+    pulled_in = [[min(max(x, -0.95), 0.95) for x in a] for a in ea]
     edits = [
-        ("expert actions x0.95", served_cost(url, model, eo, [[0.95 * x for x in a] for a in ea]), ce),
-        ("expert actions clipped to 0.95", served_cost(url, model, eo, [[max(-0.95, min(0.95, x)) for x in a] for a in ea]), ce),
-        (f"imitator velocity {dv:+.3f}", served_cost(url, model, moved(io, dv), ia), ci),
-        (f"expert velocity {-dv:+.3f}", served_cost(url, model, moved(eo, -dv), ea), ce),
+        ("expert actions x0.95", cost(eo, [[0.95 * x for x in a] for a in ea]), ce),
+        ("expert actions clipped to 0.95", cost(eo, pulled_in), ce),
+        (f"imitator velocity {dv:+.3f}", cost(moved(io, dv), ia), ci),
+        (f"expert velocity {-dv:+.3f}", cost(moved(eo, -dv), ea), ce),
     ]
-    for name, cost, before in edits:
-        print(f"  {name:>32}: {cost:.3f} ({abs(cost - before) / abs(ci - ce):.0%})")
+    for name, edited, before in edits:
+        print(f"  {name:>32}: {edited:.3f} ({abs(edited - before) / abs(ci - ce):.0%})")
 
 
 if __name__ == "__main__":
