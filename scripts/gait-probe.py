@@ -21,12 +21,14 @@ import random
 import statistics as st
 import struct
 import sys
+import urllib.error
 import urllib.request
 
 
 def load_demos(path):
     """The file's tensors as lists of rows."""
-    raw = open(path, "rb").read()
+    with open(path, "rb") as f:
+        raw = f.read()
     n = struct.unpack("<Q", raw[:8])[0]
     header = json.loads(raw[8 : 8 + n])
     out = {}
@@ -43,13 +45,18 @@ def load_demos(path):
     return out
 
 
-def served_cost(url, model, obs, actions):
-    """The predictive cost (1/K) sum_k log D_k of each pair, asked in batches the server takes."""
+def mean_served_cost(url, model, obs, actions):
+    """The mean over the pairs of the predictive cost (1/K) sum_k log D_k, asked in batches the
+    server takes (at most 4096 rows)."""
     costs = []
     for i in range(0, len(obs), 2000):
         batch = {"model": model, "obs": obs[i : i + 2000], "actions": actions[i : i + 2000]}
         request = urllib.request.Request(f"{url}/cost", data=json.dumps(batch).encode())
-        costs += json.load(urllib.request.urlopen(request))["cost"]
+        try:
+            with urllib.request.urlopen(request) as reply:
+                costs += json.load(reply)["cost"]
+        except urllib.error.HTTPError as e:
+            sys.exit(f"zoo serve refused /cost for {model} ({e.code}): {json.load(e).get('error')}")
     return st.mean(costs)
 
 
@@ -84,7 +91,7 @@ def main():
         return [o[:vel] + [o[vel] + by] + o[vel + 1 :] for o in obs]
 
     def cost(obs, actions):
-        return served_cost(url, model, obs, actions)
+        return mean_served_cost(url, model, obs, actions)
 
     ce, ci = cost(eo, ea), cost(io, ia)
     print(f"cost: expert {ce:.3f}, imitator {ci:.3f} (gap {ci - ce:.3f}); each edit closes:")
