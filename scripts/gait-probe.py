@@ -19,18 +19,16 @@ import array
 import json
 import random
 import statistics as st
-import struct
 import sys
 import urllib.error
 import urllib.request
 
+import safetensors_file
+
 
 def load_demos(path):
     """The file's tensors as lists of rows."""
-    with open(path, "rb") as f:
-        raw = f.read()
-    n = struct.unpack("<Q", raw[:8])[0]
-    header = json.loads(raw[8 : 8 + n])
+    header, body = safetensors_file.read(path)
     out = {}
     for name, t in header.items():
         if name == "__metadata__":
@@ -39,7 +37,7 @@ def load_demos(path):
             sys.exit(f"{path}: {name} is {t['dtype']}; zoo demonstrations are F64")
         a, b = t["data_offsets"]
         flat = array.array("d")
-        flat.frombytes(raw[8 + n + a : 8 + n + b])
+        flat.frombytes(body[a:b])
         width = t["shape"][1] if len(t["shape"]) == 2 else 1
         out[name] = [list(flat[i : i + width]) for i in range(0, len(flat), width)]
     return out

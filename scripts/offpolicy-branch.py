@@ -14,9 +14,10 @@ the Adam moments, replay buffer and particles are the run's, and only the settin
 """
 import json
 import shutil
-import struct
 import sys
 from pathlib import Path
+
+import safetensors_file
 
 
 def main() -> None:
@@ -26,9 +27,7 @@ def main() -> None:
     source = run / (ckpt if ckpt.endswith(".safetensors") else f"{ckpt}.safetensors")
     if out.exists() and any(out.iterdir()):
         sys.exit(f"{out} is not empty: pick a new folder for the branch")
-    raw = source.read_bytes()
-    (n,) = struct.unpack("<Q", raw[:8])
-    header = json.loads(raw[8 : 8 + n])
+    header, body = safetensors_file.read(source)
     meta = header["__metadata__"]
     config = json.loads(meta["config"])
     for change in sys.argv[4:]:
@@ -41,12 +40,8 @@ def main() -> None:
         print(f"{key}: {old} -> {config['sac'][name]}")
     meta["config"] = json.dumps(config, separators=(",", ":"))
     meta["sac"] = json.dumps(config["sac"], separators=(",", ":"))
-    # Tensor offsets are relative to the end of the header, so a new header length is fine;
-    # safetensors pads the header with spaces to a multiple of 8.
-    text = json.dumps(header, separators=(",", ":")).encode()
-    text += b" " * (-len(text) % 8)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "last.safetensors").write_bytes(struct.pack("<Q", len(text)) + text + raw[8 + n :])
+    safetensors_file.write(out / "last.safetensors", header, body)
     for name in ["replay.bin", "metrics.csv"]:
         shutil.copyfile(run / name, out / name)
     print(f"{out}: branched from {source} at {meta['env_steps']} env steps")

@@ -11,9 +11,10 @@ import csv
 import glob
 import json
 import os
-import struct
 import subprocess
 import sys
+
+import safetensors_file
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 TASKS = [("hopper", "Hopper-v5"), ("walker2d", "Walker2d-v5"), ("halfcheetah", "HalfCheetah-v5"), ("ant", "Ant-v5"), ("humanoid", "Humanoid-v5")]
@@ -22,9 +23,7 @@ seed = sys.argv[1] if len(sys.argv) > 1 else "20261216"
 
 
 def metadata(path):
-    with open(path, "rb") as f:
-        (n,) = struct.unpack("<Q", f.read(8))
-        return json.loads(f.read(n)).get("__metadata__", {})
+    return safetensors_file.read_header(path).get("__metadata__", {})
 
 
 def run_folder(task, cell, meta):
