@@ -5,19 +5,21 @@ import json
 import struct
 
 
+def _header(f):
+    (n,) = struct.unpack("<Q", f.read(8))
+    return json.loads(f.read(n))
+
+
 def read_header(path):
     """The JSON header alone, without reading the tensors."""
     with open(path, "rb") as f:
-        (n,) = struct.unpack("<Q", f.read(8))
-        return json.loads(f.read(n))
+        return _header(f)
 
 
 def read(path):
     """The header and the tensors' bytes."""
     with open(path, "rb") as f:
-        raw = f.read()
-    (n,) = struct.unpack("<Q", raw[:8])
-    return json.loads(raw[8 : 8 + n]), raw[8 + n :]
+        return _header(f), f.read()
 
 
 def write(path, header, body):
