@@ -5,7 +5,8 @@
 Reads results/ (each cell's metrics.csv and eval.json) and prints, per grid, every cell not yet
 finished with its projected hours, and the totals. A running cell is projected at the pace of
 its last 10% of rows (wall_s counts only the time it ran, across resumes); a cell not started at
-the mean pace of the finished cells of its task and algorithm. Where a task has none finished:
+the mean pace of the finished cells of its task and algorithm, or failing those at the recent
+pace of a running one. Where a task has neither:
 - Table 1: its BGAIL's pace times the algorithm's ratio to BGAIL in Figure 2's cells of the same
   task (the same nets and env, 1000 or 5000 pairs an iteration);
 - off-policy: the pace of the last task with finished cells, times the ratio of the two tasks'
@@ -66,6 +67,15 @@ def finished_paces(base, task, algo, grid):
             and c.name[len(algo) + 2:].isdigit()]
 
 
+def running_pace(base, task, algo, grid):
+    """The recent pace of a running cell of this task and algorithm, if one has rows."""
+    for c in sorted((base / task).glob(f"{algo}-s*")):
+        if c.name[len(algo) + 2:].isdigit() and not (c / "eval.json").exists() and (c / "metrics.csv").exists():
+            if len(rows(c)) >= 20:
+                return pace(c, grid, True)
+    return None
+
+
 def figure2_ratio(task, algo):
     """Wall per env step of Figure 2's `algo` cells on `task` over that of its BGAIL cells."""
     def per_step(a):
@@ -89,6 +99,8 @@ def project(grid, plan, base, bench):
                 p, how = pace(cell, grid, True), f"running, {done} of {units} done, at its recent pace"
             elif known:
                 p, how = statistics.mean(known), f"at the mean of {len(known)} finished"
+            elif running := running_pace(base, task, algo, grid):
+                p, how = running, f"at the recent pace of its running {algo} seed"
             elif grid == "table1":
                 bgail = finished_paces(base, task, "bgail", grid) or [pace(base / task / "bgail-s0", grid, False)]
                 ratio = figure2_ratio(task, algo)
