@@ -19,7 +19,7 @@ run two at a time.
 
 import argparse
 import csv
-import json
+import functools
 import statistics
 import tomllib
 from pathlib import Path
@@ -42,67 +42,65 @@ def offpolicy_plan():
     return plan
 
 
+@functools.cache
 def rows(cell):
     with open(cell / "metrics.csv") as f:
-        return list(csv.DictReader(f))
+        return tuple(csv.DictReader(f))
 
 
-def unit_of(row, grid):
-    return int(row["iteration"]) if grid == "table1" else int(row["env_steps"])
+def seed_cells(task_dir, algo):
+    """The cells of `algo` in a task's folder, `<algo>-s<seed>` (not `gail-sac-s0` for `gail`)."""
+    return sorted(c for c in task_dir.glob(f"{algo}-s*") if c.name[len(algo) + 2:].isdigit())
 
 
-def pace(cell, grid, recent):
-    """Seconds per unit: over the whole run, or over its last tenth of rows."""
+def pace(cell, unit, recent):
+    """Seconds per unit (a metrics.csv column: iteration or env_steps), over the whole run or over
+    its last tenth of rows."""
     r = rows(cell)
-    a = r[-max(2, len(r) // 10)] if recent else None
     b = r[-1]
-    if a is None:
-        return float(b["wall_s"]) / unit_of(b, grid)
-    return (float(b["wall_s"]) - float(a["wall_s"])) / (unit_of(b, grid) - unit_of(a, grid))
+    if not recent:
+        return float(b["wall_s"]) / int(b[unit])
+    a = r[-max(2, len(r) // 10)]
+    return (float(b["wall_s"]) - float(a["wall_s"])) / (int(b[unit]) - int(a[unit]))
 
 
-def finished_paces(base, task, algo, grid):
-    cells = sorted((base / task).glob(f"{algo}-s*"))
-    return [pace(c, grid, False) for c in cells if (c / "eval.json").exists() and c.name.startswith(f"{algo}-s")
-            and c.name[len(algo) + 2:].isdigit()]
+def finished_paces(task_dir, algo, unit):
+    return [pace(c, unit, False) for c in seed_cells(task_dir, algo) if (c / "eval.json").exists()]
 
 
-def running_pace(base, task, algo, grid):
+def running_pace(task_dir, algo, unit):
     """The recent pace of a running cell of this task and algorithm, if one has rows."""
-    for c in sorted((base / task).glob(f"{algo}-s*")):
-        if c.name[len(algo) + 2:].isdigit() and not (c / "eval.json").exists() and (c / "metrics.csv").exists():
-            if len(rows(c)) >= 20:
-                return pace(c, grid, True)
+    for c in seed_cells(task_dir, algo):
+        if not (c / "eval.json").exists() and (c / "metrics.csv").exists() and len(rows(c)) >= 20:
+            return pace(c, unit, True)
     return None
 
 
 def figure2_ratio(task, algo):
     """Wall per env step of Figure 2's `algo` cells on `task` over that of its BGAIL cells."""
-    def per_step(a):
-        cells = [c for c in (RESULTS / task).glob(f"{a}-s*") if c.name[len(a) + 2:].isdigit() and (c / "eval.json").exists()]
-        return statistics.mean(float(rows(c)[-1]["wall_s"]) / int(rows(c)[-1]["env_steps"]) for c in cells)
+    per_step = lambda a: statistics.mean(finished_paces(RESULTS / task, a, "env_steps"))
     return per_step(algo) / per_step("bgail")
 
 
-def project(grid, plan, base, bench):
-    left, notes, last_known = [], [], {}
+def project(unit, plan, base, bench):
+    left, last_known = [], {}
     for task, algo, seeds, units in plan:
-        known = finished_paces(base, task, algo, grid)
+        known = finished_paces(base / task, algo, unit)
         if known:
             last_known[algo] = (task, statistics.mean(known))
         for seed in range(seeds):
             cell = base / task / f"{algo}-s{seed}"
             if (cell / "eval.json").exists():
                 continue
-            done = unit_of(rows(cell)[-1], grid) if (cell / "metrics.csv").exists() else 0
+            done = int(rows(cell)[-1][unit]) if (cell / "metrics.csv").exists() else 0
             if done:
-                p, how = pace(cell, grid, True), f"running, {done} of {units} done, at its recent pace"
+                p, how = pace(cell, unit, True), f"running, {done} of {units} done, at its recent pace"
             elif known:
                 p, how = statistics.mean(known), f"at the mean of {len(known)} finished"
-            elif running := running_pace(base, task, algo, grid):
+            elif running := running_pace(base / task, algo, unit):
                 p, how = running, f"at the recent pace of its running {algo} seed"
-            elif grid == "table1":
-                bgail = finished_paces(base, task, "bgail", grid) or [pace(base / task / "bgail-s0", grid, False)]
+            elif unit == "iteration":
+                bgail = finished_paces(base / task, "bgail", unit) or [pace(base / task / "bgail-s0", unit, False)]
                 ratio = figure2_ratio(task, algo)
                 p, how = statistics.mean(bgail) * ratio, f"BGAIL's pace x {ratio:.2f} (Figure 2's {algo} / bgail on {task})"
             else:
@@ -123,9 +121,9 @@ def main():
     args = ap.parse_args()
     bench = {k: float(v) for k, v in (b.split("=") for b in args.bench)}
     totals = {}
-    for name, grid, plan, base in [("Table 1", "table1", TABLE1, RESULTS / "table1"),
-                                   ("Off-policy", "offpolicy", offpolicy_plan(), RESULTS)]:
-        left = project(grid, plan, base, bench)
+    for name, unit, plan, base in [("Table 1", "iteration", TABLE1, RESULTS / "table1"),
+                                   ("Off-policy", "env_steps", offpolicy_plan(), RESULTS)]:
+        left = project(unit, plan, base, bench)
         totals[name] = sum(h for _, h, _ in left)
         print(f"## {name}: {len(left)} cells left, {totals[name]:.1f} cell-hours")
         for cell, hours, how in left:

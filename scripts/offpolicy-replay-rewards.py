@@ -41,6 +41,22 @@ def particle_logits(path, x):
     return np.array([mlp(tensors, f"disc.{k}", z, np.tanh)[:, 0] for k in range(disc["particles"])])
 
 
+def reward_of_logits(logits, form):
+    """Each particle's reward from its logits, in the run's form ("logit": the logit itself; else
+    the cost's negation, softplus(l) = -log(1 - D))."""
+    return logits if form == "logit" else np.logaddexp(0.0, logits)
+
+
+def read_replay(run, obs_dim, act_dim):
+    """RUN/replay.bin as (obs, actions, env reward, next obs), float64; observations carry the
+    absorbing indicator after the env's obs_dim values (src/rl/replay.rs's record layout)."""
+    width = obs_dim + 1
+    record = 2 * width + act_dim + 2
+    r = np.fromfile(f"{run}/replay.bin", dtype=np.float32).reshape(-1, record).astype(np.float64)
+    return (r[:, :width], r[:, width:width + act_dim], r[:, width + act_dim],
+            r[:, width + act_dim + 1:2 * width + act_dim + 1])
+
+
 def mlp(tensors, name, x, activation):
     """Net `name` (layers `name.l<i>`, weights stored [out, in], `activation` between them) on
     the rows of x."""
@@ -76,16 +92,12 @@ def main():
     demo = load_file(demos)
     obs_dim, act_dim = demo["obs"].shape[1], demo["actions"].shape[1]
     width = obs_dim + 1  # the absorbing indicator
-    record = 2 * width + act_dim + 2
-    r = np.fromfile(f"{run}/replay.bin", dtype=np.float32).reshape(-1, record).astype(np.float64)
-    obs, act, env_reward, nxt = (r[:, :width], r[:, width:width + act_dim], r[:, width + act_dim],
-                                 r[:, width + act_dim + 1:2 * width + act_dim + 1])
+    obs, act, env_reward, nxt = read_replay(run, obs_dim, act_dim)
     with safe_open(checkpoint, "np") as f:
         config = json.loads(f.metadata()["config"])
     form = config.get("reward", "logit")
     # Each particle's reward, then their mean, as the loop forms it.
-    per_particle = (lambda l: l) if form == "logit" else (lambda l: np.logaddexp(0.0, l))
-    reward = per_particle(particle_logits(checkpoint, np.concatenate([obs, act], 1))).mean(0)
+    reward = reward_of_logits(particle_logits(checkpoint, np.concatenate([obs, act], 1)), form).mean(0)
 
     expert = np.concatenate([demo["obs"], np.zeros((len(demo["obs"]), 1)), demo["actions"]], 1)
     le = particle_logits(checkpoint, expert)
@@ -94,7 +106,7 @@ def main():
     la = particle_logits(checkpoint, absorbing)[:, 0]
     print(f"{checkpoint}: expert pairs' mean logit {le.mean():+.3f} (mean sigma {(1 / (1 + np.exp(-le))).mean():.3f}),"
           f" absorbing state's logit {la.mean():+.2f} (particles {np.round(la, 2).tolist()})")
-    absorbing_values(checkpoint, absorbing[:, :width], act_dim, per_particle(la).mean(), config["sac"]["gamma"])
+    absorbing_values(checkpoint, absorbing[:, :width], act_dim, reward_of_logits(la, form).mean(), config["sac"]["gamma"])
 
     # Rows are pushes, not env steps: each fall pushes one extra (absorbing) transition.
     step_of_row = np.cumsum(obs[:, obs_dim] == 0)
