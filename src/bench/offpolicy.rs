@@ -27,6 +27,9 @@ pub struct OffPolicyBench {
     /// alternately with the plain one.
     pub penalised_disc_step_ms: Option<f64>,
     pub gradient_penalty: Option<f64>,
+    /// SAC gradient steps after each env step of the loop (the preset's): an anchor comparing
+    /// loops per env step must take as many.
+    pub updates_per_step: usize,
     /// Env steps per second of the whole loop (each step followed by its updates).
     pub loop_steps_per_s: f64,
     /// CPU seconds of the loop per 1000 env steps (one thread: the loop has no other).
@@ -49,6 +52,7 @@ pub fn bench_offpolicy(
     config.sac.learning_starts = 1000;
     config.total_steps = usize::MAX;
     let particles = config.disc.particles;
+    let updates_per_step = config.sac.updates_per_step;
     // The preset's penalty, unless the caller names one (0: none).
     let penalty = match gradient_penalty {
         Some(lambda) => crate::imitation::discriminator::gradient_penalty_from_flag(lambda)?,
@@ -110,6 +114,7 @@ pub fn bench_offpolicy(
         disc_step_ms: if disc_times.is_empty() { 0.0 } else { 1e3 * median(disc_times) },
         penalised_disc_step_ms: (!penalised_times.is_empty()).then(|| 1e3 * median(penalised_times)),
         gradient_penalty: penalty,
+        updates_per_step,
         loop_steps_per_s: steps as f64 / wall,
         cpu_s_per_1000_steps: cpu * per_1000,
         physics_s_per_1000_steps: physics_s * per_1000,

@@ -171,8 +171,12 @@ fn offpolicy(args: BenchOffPolicyArgs) -> Result<ExitCode> {
         println!("  with the penalty   {ms:>8.2} ms  (λ = {lambda}; {:.2}x the plain step)", ms / b.disc_step_ms);
     }
     println!(
-        "  whole loop         {:>8.1} env steps/s; CPU {:.3} s per 1000 steps ({:.1}x the bare physics of those steps, {:.3} s)",
-        b.loop_steps_per_s, b.cpu_s_per_1000_steps, b.cpu_ratio_to_physics, b.physics_s_per_1000_steps
+        "  whole loop         {:>8.1} env steps/s (SAC gradient steps per env step: {}); CPU {:.3} s per 1000 steps ({:.1}x the bare physics of those steps, {:.3} s)",
+        b.loop_steps_per_s,
+        b.updates_per_step,
+        b.cpu_s_per_1000_steps,
+        b.cpu_ratio_to_physics,
+        b.physics_s_per_1000_steps
     );
     print_json(args.json, &b)?;
     Ok(ExitCode::SUCCESS)
