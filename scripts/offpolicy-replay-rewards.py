@@ -1,11 +1,13 @@
-"""What an off-policy run's particles made of its own replay buffer: the predictive reward of the
-transitions (the run's own form: the logit (1/K) sum_k l_k, or the negated cost
-(1/K) sum_k softplus(l_k)) pushed in windows of env steps, under a checkpoint's
-particles, beside the falls and the env's own reward in each window, and the particles' logit at
-the absorbing state and on the expert's pairs, and the critics' value of the absorbing state
-beside the one its reward implies, r(s_a) / (1 - gamma). For reading a collapse in a learning
-curve: a reward that rose where the return fell is the discriminator being fooled; a reward
-that fell with it leaves the critics.
+"""What an off-policy run's particles and critics made of its own replay buffer: the predictive
+reward of the transitions (the run's own form: the logit (1/K) sum_k l_k, or the negated cost
+(1/K) sum_k softplus(l_k)) pushed in windows of env steps, under a checkpoint's particles, beside
+the checkpoint's critics' value of the same pairs (their min Q(s, a)), the falls and the env's own
+reward in each window, and the particles' logit at the absorbing state and on the expert's
+pairs, and the critics' value of the absorbing state beside the one its reward implies,
+r(s_a) / (1 - gamma). For reading a collapse in a learning curve: a reward that rose where the
+return fell is the discriminator being fooled; a reward that fell with it leaves the critics,
+and critics that valued the collapse's pairs above the run's good ones, under a checkpoint from
+before the agent went there, were extrapolating.
 
     .venv-interop/bin/python scripts/offpolicy-replay-rewards.py RUN_DIR CHECKPOINT DEMOS [FROM:TO ...]
 
@@ -73,12 +75,17 @@ def relu(x):
     return np.maximum(x, 0.0)
 
 
+def critics_min(tensors, obs, act):
+    """The twin critics' min Q(s, a) of the rows (observations with their absorbing indicator)."""
+    x = np.concatenate([obs, act], 1)
+    return np.minimum(*(mlp(tensors, f"sac.q{i}", x, relu)[:, 0] for i in range(2)))
+
+
 def absorbing_values(path, absorbing, act_dim, reward, gamma):
     """The critics' min Q(s_a, a) at the zero action, at the actor's squashed mean and over
     uniform actions, against reward / (1 - gamma)."""
     tensors = load_file(path)
-    q = lambda a: np.minimum(*(mlp(tensors, f"sac.q{i}", np.concatenate([np.repeat(absorbing, len(a), 0), a], 1), relu)[:, 0]
-                               for i in range(2)))
+    q = lambda a: critics_min(tensors, np.repeat(absorbing, len(a), 0), a)
     mode = np.tanh(mlp(tensors, "sac.actor", absorbing, relu)[:, :act_dim])
     uniform = np.random.default_rng(0).uniform(-1, 1, (2000, act_dim))
     print(f"critics at the absorbing state: Q(s_a, 0) {q(np.zeros((1, act_dim)))[0]:+.1f},"
@@ -113,18 +120,20 @@ def main():
     windows = [tuple(float(v) * 1000 for v in w.split(":")) for w in sys.argv[4:]]
     if not windows:
         windows = [(a, a + 50_000) for a in range(0, int(step_of_row[-1]), 50_000)]
-    print(f"| env steps | {form} reward, live pairs (p10, p90) | falls | env reward per step |")
-    print("|---|---|---|---|")
+    tensors = load_file(checkpoint)
+    print(f"| env steps | {form} reward, live pairs (p10, p90) | critics' min Q(s, a) | falls | env reward per step |")
+    print("|---|---|---|---|---|")
     for a, b in windows:
         rows = (step_of_row > a) & (step_of_row <= b)
         live = rows & (obs[:, obs_dim] == 0)
         if not live.any():
-            print(f"| {a / 1000:.0f}k-{b / 1000:.0f}k | no transitions | | |")
+            print(f"| {a / 1000:.0f}k-{b / 1000:.0f}k | no transitions | | | |")
             continue
         falls = int((live & (nxt[:, obs_dim] == 1)).sum())
         m = reward[live]
+        q = critics_min(tensors, obs[live], act[live])
         print(f"| {a / 1000:.0f}k-{b / 1000:.0f}k | {m.mean():+.3f} ({np.percentile(m, 10):+.2f}, {np.percentile(m, 90):+.2f})"
-              f" | {falls} | {env_reward[live].mean():.2f} |")
+              f" | {q.mean():+.1f} | {falls} | {env_reward[live].mean():.2f} |")
 
 
 if __name__ == "__main__":
