@@ -26,9 +26,9 @@ id=$(target/release/zoo env list | awk -v e="$env" 'tolower($0) ~ e {print $1; e
 per1000() { python3 -c "import json,sys; d=json.loads(sys.stdin.read().strip().splitlines()[-1]); print(1000/d['loop_steps_per_s'], d['update_ms'], d['updates_per_step'])"; }
 declare -a anchor gail bgail
 for i in $(seq "$sittings"); do
-  read -r g gu steps < <(target/release/zoo bench offpolicy --env "$env" --algo gail-sac --json | per1000)
+  read -r g gu updates < <(target/release/zoo bench offpolicy --env "$env" --algo gail-sac --json | per1000)
   read -r b bu _ < <(target/release/zoo bench offpolicy --env "$env" --algo bgail-sac --json | per1000)
-  a=$("$venv/bin/python" scripts/anchor/sb3_sac.py "$id" 1000 "$steps" 2>/dev/null | tail -1 |
+  a=$("$venv/bin/python" scripts/anchor/sb3_sac.py "$id" 1000 "$updates" 2>/dev/null | tail -1 |
     python3 -c "import json,sys; print(json.load(sys.stdin)['seconds_per_1000_steps'])")
   anchor+=("$a"); gail+=("$g"); bgail+=("$b")
   printf 'sitting %d: SB3 SAC %.2f s, zoo gail-sac %.2f s (%.2fx; update %.1f ms), zoo bgail-sac %.2f s (%.2fx; update %.1f ms) per 1000 steps\n' \
@@ -38,7 +38,7 @@ median() { printf '%s\n' "$@" | sort -g | awk '{v[NR]=$1} END {print v[int((NR+1
 A=$(median "${anchor[@]}"); G=$(median "${gail[@]}"); B=$(median "${bgail[@]}")
 cpu=$(grep -m1 "model name" /proc/cpuinfo | cut -d: -f2 | sed 's/^ //')
 echo
-echo "$id, SAC gradient steps per env step: $steps; medians of $sittings alternating sittings on $cpu:"
+echo "$id, SAC gradient steps per env step: $updates; medians of $sittings alternating sittings on $cpu:"
 printf '| SB3 2.x SAC (1 torch thread) | %.2f s per 1000 steps | 1 |\n' "$A"
 printf '| zoo gail-sac (K = 1) | %.2f | %.2fx faster |\n' "$G" "$(python3 -c "print($A/$G)")"
 printf '| zoo bgail-sac (K = 5) | %.2f | %.2fx faster |\n' "$B" "$(python3 -c "print($A/$B)")"

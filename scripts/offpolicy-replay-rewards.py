@@ -81,10 +81,9 @@ def critics_min(tensors, obs, act):
     return np.minimum(*(mlp(tensors, f"sac.q{i}", x, relu)[:, 0] for i in range(2)))
 
 
-def absorbing_values(path, absorbing, act_dim, reward, gamma):
+def absorbing_values(tensors, absorbing, act_dim, reward, gamma):
     """The critics' min Q(s_a, a) at the zero action, at the actor's squashed mean and over
-    uniform actions, against reward / (1 - gamma)."""
-    tensors = load_file(path)
+    uniform actions, against reward / (1 - gamma), from a checkpoint's tensors."""
     q = lambda a: critics_min(tensors, np.repeat(absorbing, len(a), 0), a)
     mode = np.tanh(mlp(tensors, "sac.actor", absorbing, relu)[:, :act_dim])
     uniform = np.random.default_rng(0).uniform(-1, 1, (2000, act_dim))
@@ -113,14 +112,14 @@ def main():
     la = particle_logits(checkpoint, absorbing)[:, 0]
     print(f"{checkpoint}: expert pairs' mean logit {le.mean():+.3f} (mean sigma {(1 / (1 + np.exp(-le))).mean():.3f}),"
           f" absorbing state's logit {la.mean():+.2f} (particles {np.round(la, 2).tolist()})")
-    absorbing_values(checkpoint, absorbing[:, :width], act_dim, reward_of_logits(la, form).mean(), config["sac"]["gamma"])
+    tensors = load_file(checkpoint)
+    absorbing_values(tensors, absorbing[:, :width], act_dim, reward_of_logits(la, form).mean(), config["sac"]["gamma"])
 
     # Rows are pushes, not env steps: each fall pushes one extra (absorbing) transition.
     step_of_row = np.cumsum(obs[:, obs_dim] == 0)
     windows = [tuple(float(v) * 1000 for v in w.split(":")) for w in sys.argv[4:]]
     if not windows:
         windows = [(a, a + 50_000) for a in range(0, int(step_of_row[-1]), 50_000)]
-    tensors = load_file(checkpoint)
     print(f"| env steps | {form} reward, live pairs (p10, p90) | critics' min Q(s, a) | falls | env reward per step |")
     print("|---|---|---|---|---|")
     for a, b in windows:

@@ -6,7 +6,7 @@ env, one torch thread.
 
 It first fills the buffer with 1000 random steps and takes 300 updated ones, then times STEPS
 more (each followed by its gradient steps). Prints one JSON line:
-{"seconds_per_1000_steps": ..., "cpu_seconds_per_1000_steps": ..., "steps": ...}.
+{"seconds_per_1000_steps": ..., "cpu_seconds_per_1000_steps": ..., "steps": ..., "gradient_steps": ...}.
 Used by scripts/bench-anchor-sac.sh.
 """
 import json
