@@ -46,10 +46,7 @@ pub fn train_bc(
             let idx = candle_core::Tensor::new(chunk, &crate::nn::DEVICE)?;
             let dist = agent.policy.dist(&obs.index_select(&idx, 0)?)?;
             let loss = (dist.mean - actions.index_select(&idx, 0)?)?.sqr()?.mean_all()?;
-            let grad = params.flat_grad(&loss.backward()?)?;
-            let mut theta = params.flatten()?;
-            adam.descend(&mut theta, &grad);
-            params.set_flat(&theta)?;
+            adam.descend_vars(&params, &loss.backward()?)?;
         }
     }
     let mut ckpt = Checkpoint::new(spec.id, "bc");

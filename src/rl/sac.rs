@@ -409,10 +409,7 @@ impl Sac {
 
 /// One Adam step of `params` down the gradient of `loss`.
 fn descend(params: &Params, adam: &mut Adam, loss: &Tensor) -> Result<()> {
-    let grad = params.flat_grad(&loss.backward()?)?;
-    let mut theta = params.flatten()?;
-    adam.descend(&mut theta, &grad);
-    params.set_flat(&theta)
+    adam.descend_vars(params, &loss.backward()?)
 }
 
 /// Checkpoint I/O: tensors `sac.actor.*`, `sac.q<i>.*`, `sac.target<i>.*` and the optimisers'
