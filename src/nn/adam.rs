@@ -41,21 +41,27 @@ impl Step {
     }
 
     /// The coordinates of one parameter tensor, in its own dtype, the arithmetic in f64 (so an
-    /// f32 parameter ends where a step on its f64 copy, rounded back, would). `grad` `None` is a
-    /// zero gradient: the moments still decay and the parameter still moves.
-    fn run<T: WithDType>(self, params: &mut [T], grad: Option<&[T]>, m: &mut [f64], v: &mut [f64]) {
-        super::simd::widest(|| match grad {
-            Some(grad) => {
-                for (((p, m), v), g) in params.iter_mut().zip(m).zip(v).zip(grad) {
-                    *p = T::from_f64(self.coordinate(p.to_f64(), m, v, g.to_f64()));
-                }
-            }
-            None => {
-                for ((p, m), v) in params.iter_mut().zip(m).zip(v) {
-                    *p = T::from_f64(self.coordinate(p.to_f64(), m, v, 0.0));
-                }
-            }
-        });
+    /// f32 parameter ends where a step on its f64 copy, rounded back, would).
+    #[inline(always)]
+    fn run<T: WithDType>(self, params: &mut [T], grad: &[T], m: &mut [f64], v: &mut [f64]) {
+        for (((p, m), v), g) in params.iter_mut().zip(m).zip(v).zip(grad) {
+            *p = T::from_f64(self.coordinate(p.to_f64(), m, v, g.to_f64()));
+        }
+    }
+}
+
+// Compiled per dtype for the widest vector unit: through `simd::widest` the generic loop's
+// closure was not inlined into the AVX-512 frame and ran as scalar code (perf: 9% of the SAC
+// loop, against 4% for the vectorised f64 loop it replaced).
+super::simd::widest_fn! {
+    fn run_f64(step: Step, params: &mut [f64], grad: &[f64], m: &mut [f64], v: &mut [f64]) {
+        step.run(params, grad, m, v)
+    }
+}
+
+super::simd::widest_fn! {
+    fn run_f32(step: Step, params: &mut [f32], grad: &[f32], m: &mut [f64], v: &mut [f64]) {
+        step.run(params, grad, m, v)
     }
 }
 
@@ -80,7 +86,7 @@ impl Adam {
     pub fn descend(&mut self, params: &mut [f64], grad: &[f64]) {
         assert_eq!(params.len(), self.m.len());
         assert_eq!(grad.len(), self.m.len());
-        self.next_step().run(params, Some(grad), &mut self.m, &mut self.v);
+        run_f64(self.next_step(), params, grad, &mut self.m, &mut self.v);
     }
 
     /// One descent step on the variables of `params` along their gradients in `grads`, written
@@ -129,16 +135,18 @@ impl InPlaceStep<'_> {
         let (p0, p1) = span(layout, "parameter")?;
         let mut moments = self.moments.borrow_mut();
         let (m, v) = &mut *moments;
+        // A variable the loss did not reach has a zero gradient: its moments still decay and it
+        // still moves.
         match (params, grad) {
-            (CpuStorage::F32(p), None) => self.step.run::<f32>(&mut p[p0..p1], None, m, v),
-            (CpuStorage::F64(p), None) => self.step.run::<f64>(&mut p[p0..p1], None, m, v),
+            (CpuStorage::F32(p), None) => run_f32(self.step, &mut p[p0..p1], &vec![0.0; p1 - p0], m, v),
+            (CpuStorage::F64(p), None) => run_f64(self.step, &mut p[p0..p1], &vec![0.0; p1 - p0], m, v),
             (CpuStorage::F32(p), Some((CpuStorage::F32(g), gl))) => {
                 let (g0, g1) = span(gl, "gradient")?;
-                self.step.run(&mut p[p0..p1], Some(&g[g0..g1]), m, v)
+                run_f32(self.step, &mut p[p0..p1], &g[g0..g1], m, v)
             }
             (CpuStorage::F64(p), Some((CpuStorage::F64(g), gl))) => {
                 let (g0, g1) = span(gl, "gradient")?;
-                self.step.run(&mut p[p0..p1], Some(&g[g0..g1]), m, v)
+                run_f64(self.step, &mut p[p0..p1], &g[g0..g1], m, v)
             }
             (p, g) => {
                 let msg =
