@@ -1,6 +1,7 @@
 //! `zoo bench offpolicy`: the off-policy loop (SAC on the particles' predictive reward) on a
 //! task: one SAC gradient step and one SVGD step on their own, and whole env steps of the loop
-//! (each with its updates), in wall and CPU time, against the bare physics of the same steps.
+//! (each with its updates), in wall and CPU time, against the bare physics of the same steps;
+//! and the critics' optimiser step in place against its former round trip through f64 copies.
 
 use anyhow::Result;
 use serde::Serialize;
@@ -38,6 +39,12 @@ pub struct OffPolicyBench {
     /// stepped from), on the thread's CPU clock.
     pub physics_s_per_1000_steps: f64,
     pub cpu_ratio_to_physics: f64,
+    /// The critics' Adam step alone (one of the SAC gradient step's two), written into the
+    /// variables' storage as training does, in ms.
+    pub critic_adam_ms: f64,
+    /// The same step through f64 copies of the whole vector (flatten, flat gradient, step,
+    /// set back: the path before the in-place step), alternated with it on the same gradients.
+    pub critic_adam_flat_ms: f64,
 }
 
 pub fn bench_offpolicy(
@@ -104,6 +111,28 @@ pub fn bench_offpolicy(
     let trace = trainer.trace.take().unwrap_or_default();
     let physics = RolloutPhysics::from_trace(task, &trace);
     let physics_s = median((0..3).map(|_| physics.bare_seconds()).collect::<Result<Vec<_>, _>>()?);
+    // After the loop, whose state the extra steps would change: the two Adam paths (bit-identical
+    // in what they compute) alternated on one minibatch's critic gradients.
+    let (batch, _) = trainer.sac_batch()?;
+    let noise = crate::rl::sac::normal_noise(batch.len(), task.spec().act_dim, &mut trainer.sac_rng)?;
+    let (critic_loss, _) = trainer.sac.critic_loss(&batch, &trainer.sac.critic_target(&batch, &noise)?)?;
+    let grads = critic_loss.backward()?;
+    let params = trainer.sac.critic_vars();
+    let mut adam = trainer.sac.critic_adam.clone();
+    let (mut in_place_times, mut flat_times) = (Vec::new(), Vec::new());
+    for _ in 0..100 {
+        let (r, s) = time(|| adam.descend_vars(&params, &grads));
+        r?;
+        in_place_times.push(s);
+        let (r, s) = time(|| -> candle_core::Result<()> {
+            let grad = params.flat_grad(&grads)?;
+            let mut theta = params.flatten()?;
+            adam.descend(&mut theta, &grad);
+            params.set_flat(&theta)
+        });
+        r?;
+        flat_times.push(s);
+    }
     let per_1000 = 1000.0 / steps as f64;
     Ok(OffPolicyBench {
         bench: "offpolicy",
@@ -119,5 +148,7 @@ pub fn bench_offpolicy(
         cpu_s_per_1000_steps: cpu * per_1000,
         physics_s_per_1000_steps: physics_s * per_1000,
         cpu_ratio_to_physics: cpu / physics_s,
+        critic_adam_ms: 1e3 * median(in_place_times),
+        critic_adam_flat_ms: 1e3 * median(flat_times),
     })
 }

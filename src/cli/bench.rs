@@ -178,6 +178,10 @@ fn offpolicy(args: BenchOffPolicyArgs) -> Result<ExitCode> {
         b.cpu_ratio_to_physics,
         b.physics_s_per_1000_steps
     );
+    println!(
+        "  critics' Adam step {:>8.2} ms  (in place, as training does; {:.2} ms through flat f64 copies, alternated)",
+        b.critic_adam_ms, b.critic_adam_flat_ms
+    );
     print_json(args.json, &b)?;
     Ok(ExitCode::SUCCESS)
 }

@@ -302,6 +302,11 @@ impl Sac {
         })
     }
 
+    /// The twin critics' variables, which `critic_adam` steps.
+    pub fn critic_vars(&self) -> Params {
+        Self::critic_params(&self.critic)
+    }
+
     fn critic_params(critic: &TwinCritic) -> Params {
         Params::new(vec![("q".into(), critic.q.params.clone())])
     }
