@@ -1,5 +1,6 @@
 //! `zoo bench gemm`: the stacked MLP's GEMMs at one SVGD step's shapes (one particle, agent plus
-//! expert pairs), our f32 kernel against the `gemm` crate on the same operands, in the same run.
+//! expert pairs) or one SAC critic's on a minibatch, our f32 kernel against the `gemm` crate on
+//! the same operands, in the same run.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -35,7 +36,7 @@ pub struct GemmBench {
     pub speedup: f64,
 }
 
-/// The products of a tanh MLP `sizes` on `rows` rows, as `StackedForward` runs them.
+/// The products of an MLP `sizes` on `rows` rows, as `StackedForward` runs them.
 pub fn bench_gemm(sizes: &[usize], rows: usize, repeats: usize) -> GemmBench {
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let mut shapes = Vec::new();

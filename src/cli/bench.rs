@@ -62,11 +62,21 @@ pub struct BenchServeArgs {
     json: bool,
 }
 
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum GemmNet {
+    Disc,
+    Critic,
+}
+
 #[derive(Args)]
 pub struct BenchGemmArgs {
     #[arg(long, default_value = "hopper")]
     env: String,
-    /// Agent pairs (and as many expert pairs) per step.
+    /// Whose products: one discriminator particle's at an SVGD step, or one SAC critic's
+    /// (the task's `[bgail-sac]` preset: its hidden layers, on a minibatch of its batch size).
+    #[arg(long, value_enum, default_value = "disc")]
+    net: GemmNet,
+    /// Agent pairs (and as many expert pairs) per step (`--net disc`).
     #[arg(long, default_value_t = 1000)]
     pairs: usize,
     #[arg(long, default_value_t = 21)]
@@ -228,10 +238,20 @@ fn gemm(args: BenchGemmArgs) -> Result<ExitCode> {
     let spec = envs::task_by_name(&args.env)?.spec();
     anyhow::ensure!(args.pairs >= 1, "--pairs must be at least 1");
     let mut sizes = vec![spec.obs_dim + spec.act_dim];
-    sizes.extend(zoo::imitation::discriminator::DiscConfig::default().hidden);
+    let (whose, rows) = match args.net {
+        GemmNet::Disc => {
+            sizes.extend(zoo::imitation::discriminator::DiscConfig::default().hidden);
+            ("one discriminator particle's", 2 * args.pairs)
+        }
+        GemmNet::Critic => {
+            let sac = zoo::preset::preset(spec.id).offpolicy_config(Algo::BgailSac).sac;
+            sizes.extend(sac.hidden);
+            ("one SAC critic's", sac.batch)
+        }
+    };
     sizes.push(1);
-    let b = zoo::bench::gemm::bench_gemm(&sizes, 2 * args.pairs, args.repeats.max(1));
-    println!("{}: one discriminator particle's GEMMs, {} rows, f32, median of {} runs:", spec.id, b.rows, args.repeats);
+    let b = zoo::bench::gemm::bench_gemm(&sizes, rows, args.repeats.max(1));
+    println!("{}: {whose} GEMMs, {} rows, f32, median of {} runs:", spec.id, b.rows, args.repeats);
     for s in &b.shapes {
         println!(
             "  {:<22} {:>5}x{:<5}x{:>5}  {:>7.3} ms {:>6.1} GFLOP/s ({})  gemm crate {:>7.3} ms {:>6.1} GFLOP/s  {:.2}x",
