@@ -1,5 +1,5 @@
-//! Adam (Kingma & Ba) on a flat parameter vector; its state is plain vectors, so checkpoints
-//! can hold it.
+//! Adam (Kingma & Ba) on a flat parameter vector, or stepping a network's variables in their
+//! own storage with the same arithmetic; its state is plain vectors, so checkpoints can hold it.
 
 use std::cell::RefCell;
 
